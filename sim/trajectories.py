@@ -19,12 +19,12 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from verify.model import forward_kinematics, inverse_kinematics
+from verify.model import ArmModel, forward_kinematics, inverse_kinematics
 from verify.spec import Arm, Trajectory
 
 from .errors import SimError
 
-__all__ = ["Reference", "reference", "world_path", "SINGULARITY_MARGIN"]
+__all__ = ["Reference", "reference", "world_path", "end_effector", "SINGULARITY_MARGIN"]
 
 SINGULARITY_MARGIN = 1e-6
 """Smallest |sin q2| = sqrt(1 - C²) a reference may come to: closer than this is treated as crossing."""
@@ -78,6 +78,17 @@ class Reference:
         """(p, r, ṙ, r̈) as SX expressions of the time symbol ``t``."""
         return tuple(self.function(t))
 
+    def torque(self, model: ArmModel) -> ca.Function:
+        """τ_ref(t, m) = M(r; m) r̈ + N(r, ṙ; m): the inverse dynamics along the reference for masses m.
+
+        It is the torque a perfect tracker spends and, on the sliding manifold near the reference, the
+        equivalent control of any sliding-mode law on s = ė + λe.
+        """
+        t, m = ca.SX.sym("t"), ca.SX.sym("m", 2)
+        _, r, rdot, rddot = self.symbolic(t)
+        tau = ca.mtimes(model.M(r, m), rddot) + model.N(r, rdot, m)
+        return ca.Function("torque", [t, m], [tau], ["t", "m"], ["tau"])
+
     def evaluate(self, t) -> dict[str, np.ndarray]:
         """p, r, rdot, rddot on the time grid ``t`` (shape (n,)), each (n, 2)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -95,7 +106,7 @@ def reference(traj: Trajectory, arm: Arm) -> Reference:
     rdot = ca.jacobian(r, t)
     rddot = ca.jacobian(rdot, t)
     p = ca.vertcat(x, y)
-    fun = ca.Function(f"reference_{traj.name}", [t], [p, r, rdot, rddot], ["t"], ["p", "r", "rdot", "rddot"])
+    fun = ca.Function("reference", [t], [p, r, rdot, rddot], ["t"], ["p", "r", "rdot", "rddot"])
 
     where = f"trajectory {traj.name!r}"
     x0, y0 = traj.start
