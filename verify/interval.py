@@ -38,8 +38,10 @@ def _out(lo, hi):
     """Round outwards and turn NaN (undefined forms) into the whole line."""
     lo = _down(lo)
     hi = _up(hi)
-    lo = np.where(np.isnan(lo), -_INF, lo)
-    hi = np.where(np.isnan(hi), _INF, hi)
+    if np.isnan(lo).any():
+        lo = np.where(np.isnan(lo), -_INF, lo)
+    if np.isnan(hi).any():
+        hi = np.where(np.isnan(hi), _INF, hi)
     return lo, hi
 
 

@@ -1,0 +1,88 @@
+"""The certificate document: canonical JSON, its hash, atomic writing and reading.
+
+The hash is SHA-256 over the canonical JSON (sorted keys, no spaces, ASCII, no NaN) of every field but
+``sha256`` itself. Floats are written with Python's shortest round-trip repr, so a reader recovers exactly the
+binary64 numbers that were certified; :mod:`verify.check` re-checks them as exact rationals.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import tempfile
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "canonical_json",
+    "certificate_hash",
+    "seal",
+    "write_atomic",
+    "write_certificate",
+    "load_certificate",
+    "software_versions",
+]
+
+SCHEMA_VERSION = "1.0"
+
+
+def canonical_json(obj: Any) -> str:
+    """The canonical text that is hashed: sorted keys, compact separators, ASCII, finite floats only."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+
+
+def certificate_hash(doc: dict[str, Any]) -> str:
+    """SHA-256 of the canonical JSON of ``doc`` without its ``sha256`` field."""
+    body = {k: v for k, v in doc.items() if k != "sha256"}
+    return hashlib.sha256(canonical_json(body).encode("ascii")).hexdigest()
+
+
+def seal(doc: dict[str, Any]) -> dict[str, Any]:
+    """Return ``doc`` with its ``sha256`` set."""
+    out = dict(doc)
+    out["sha256"] = certificate_hash(out)
+    return out
+
+
+def write_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically: a temporary file in the same folder, fsync, then rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_certificate(path: str | Path, doc: dict[str, Any]) -> None:
+    """Seal ``doc`` if needed and write it atomically, indented for people (the hash does not depend on it)."""
+    if "sha256" not in doc:
+        doc = seal(doc)
+    write_atomic(path, json.dumps(doc, indent=1, sort_keys=True, ensure_ascii=False, allow_nan=False) + "\n")
+
+
+def load_certificate(path: str | Path) -> dict[str, Any]:
+    """Read a certificate file (no checking: that is :mod:`verify.check`)."""
+    with open(path, encoding="utf-8") as fh:
+        return json.load(fh)
+
+
+def software_versions() -> dict[str, str]:
+    """Versions of Python and of the numerical packages the result depends on."""
+    out = {"python": platform.python_version()}
+    for dist in ("casadi", "cvxpy", "clarabel", "numpy", "scipy", "python-flint", "mpmath", "sympy"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out

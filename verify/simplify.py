@@ -1,0 +1,190 @@
+"""Exact simplification of the model's expression graphs, and the rebuild as CasADi SX.
+
+The mass matrix derived from the Lagrangian carries cos²+sin² pairs and products that do not cancel in
+CasADi (its ``simplify`` does not cancel rational functions), and interval arithmetic pays for every repeated
+variable. Here an SX expression of x = (δm1, δm2, q2) is replayed in sympy (:func:`verify.graph.walk`, every
+float constant as the exact rational it is), cos q2 and sin q2 become symbols c and s, sin² is reduced by
+s² = 1 - c², and the rational function is cancelled exactly. The result is rebuilt as an SX graph whose
+constants are exact: a rational that is not a float is written as a sum or quotient of floats that interval
+arithmetic then combines with outward rounding. Every step is exact, so the rebuilt graph is the same
+function on the box as the derived one (tests confirm it numerically).
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import casadi as ca
+import sympy as sp
+
+from .graph import Program, walk
+
+__all__ = ["SympyArithmetic", "to_sympy", "simplify_entry", "to_casadi", "SYMBOLS"]
+
+SYMBOLS = sp.symbols("dm1 dm2 q2 c s")
+
+
+class SympyArithmetic:
+    """Exact arithmetic for :func:`verify.graph.walk`: floats become rationals, cos/sin stay symbolic."""
+
+    def const(self, value, like):
+        return sp.Rational(Fraction(value))
+
+    def add(self, a, b):
+        return a + b
+
+    def sub(self, a, b):
+        return a - b
+
+    def mul(self, a, b):
+        return a * b
+
+    def div(self, a, b):
+        return a / b
+
+    def neg(self, a):
+        return -a
+
+    def twice(self, a):
+        return 2 * a
+
+    def sq(self, a):
+        return a * a
+
+    def inv(self, a):
+        return 1 / a
+
+    def cos(self, a):
+        return sp.cos(a)
+
+    def sin(self, a):
+        return sp.sin(a)
+
+
+def to_sympy(expr: ca.SX, x: ca.SX) -> sp.Expr:
+    """The scalar SX ``expr`` of the 3-vector ``x`` as an exact sympy expression in (dm1, dm2, q2)."""
+    dm1, dm2, q2 = SYMBOLS[:3]
+    out = walk(Program(ca.Function("e", [x], [expr])), [[dm1, dm2, q2]], SympyArithmetic())[0][0]
+    return sp.Integer(0) if out is None else sp.sympify(out)
+
+
+_FIELD, _F_DM1, _F_DM2, _F_S, _F_C = sp.field("dm1, dm2, s, c", sp.QQ)  # lex order: s² is the leading term
+_CIRCLE = (_F_S**2 + _F_C**2 - 1).numer
+
+
+class _Q2:
+    """Marker for the elbow angle: the graph may use it only as cos q2 or sin q2."""
+
+
+class FieldArithmetic:
+    """Arithmetic in the field of rational functions Q(δm1, δm2, s, c), cancelled at every step."""
+
+    def const(self, value, like):
+        return _FIELD(sp.Rational(Fraction(value)))
+
+    def add(self, a, b):
+        return a + b
+
+    def sub(self, a, b):
+        return a - b
+
+    def mul(self, a, b):
+        return a * b
+
+    def div(self, a, b):
+        return a / b
+
+    def neg(self, a):
+        return -a
+
+    def twice(self, a):
+        return 2 * a
+
+    def sq(self, a):
+        return a * a
+
+    def inv(self, a):
+        return 1 / a
+
+    def cos(self, a):
+        if a is not _Q2:
+            raise ValueError("cos of something other than q2")
+        return _F_C
+
+    def sin(self, a):
+        if a is not _Q2:
+            raise ValueError("sin of something other than q2")
+        return _F_S
+
+
+def simplify_entry(expr: ca.SX, x: ca.SX) -> sp.Expr:
+    """Exact cancelled form of a rational function of (δm1, δm2, cos q2, sin q2), in symbols dm1, dm2, c, s.
+
+    Numerator and denominator are reduced modulo s² + c² - 1 (so s appears at most linearly) and cancelled.
+    """
+    out = walk(Program(ca.Function("e", [x], [expr])), [[_F_DM1, _F_DM2, _Q2]], FieldArithmetic())[0][0]
+    if out is None:
+        return sp.Integer(0)
+    num = out.numer.rem([_CIRCLE])
+    den = out.denom.rem([_CIRCLE])
+    reduced = _FIELD(num) / _FIELD(den)
+    dm1, dm2, _, c, s = SYMBOLS
+    names = dict(zip(_FIELD.symbols, (dm1, dm2, s, c), strict=True))
+    return reduced.as_expr().xreplace(names)
+
+
+def _exact_const(value: Fraction) -> ca.SX:
+    """An SX constant expression equal to ``value`` when evaluated exactly (floats only where exact)."""
+    if Fraction(float(value)) == value:
+        return ca.SX(float(value))
+    if value.denominator != 1:
+        return _exact_const(Fraction(value.numerator)) / _exact_const(Fraction(value.denominator))
+    head = Fraction(float(value))  # integer: split into exact floats whose real sum is the integer
+    return ca.SX(float(head)) + _exact_const(value - head)
+
+
+def to_casadi(expr: sp.Expr, x: ca.SX) -> ca.SX:
+    """Rebuild a sympy expression in (dm1, dm2, c, s) as SX of ``x``, with c = cos x[2], s = sin x[2]."""
+    dm1, dm2, _, c, s = SYMBOLS
+    leaves = {dm1: x[0], dm2: x[1], c: ca.cos(x[2]), s: ca.sin(x[2])}
+    cache: dict = {}
+
+    def rec(e):
+        if e in cache:
+            return cache[e]
+        if e in leaves:
+            out = leaves[e]
+        elif e.is_Rational:
+            out = _exact_const(Fraction(int(e.p), int(e.q)))
+        elif e.is_Add:
+            out = 0
+            for a in e.args:
+                out = out + rec(a)
+        elif e.is_Mul:
+            out = 1
+            for a in e.args:
+                out = out * rec(a)
+        elif isinstance(e, sp.Abs):
+            out = ca.fabs(rec(e.args[0]))
+        elif e.is_Pow and e.exp == sp.Rational(1, 2):
+            out = ca.sqrt(rec(e.base))
+        elif e.is_Pow and e.exp.is_Integer:
+            n = int(e.exp)
+            base = rec(e.base)
+            p = _power(base, abs(n))
+            out = 1 / p if n < 0 else p
+        else:
+            raise ValueError(f"cannot rebuild {type(e).__name__} in CasADi")
+        cache[e] = out
+        return out
+
+    return rec(sp.sympify(expr))
+
+
+def _power(base: ca.SX, n: int) -> ca.SX:
+    """base**n by squaring, using sq so interval arithmetic knows the even powers are non-negative."""
+    if n == 1:
+        return base
+    half = _power(base, n // 2)
+    sq = half**2  # CasADi records x**2 as OP_SQ
+    return sq * base if n % 2 else sq
