@@ -1,0 +1,51 @@
+"""Reports: the certificate and the simulation as one self-contained HTML page and an A4 PDF.
+
+Public API: :func:`render_report` (certificate + simulation -> HTML text and PDF bytes) and
+:func:`write_report` (both files, atomically); :mod:`reports.__main__` is the command line.
+"""
+
+from __future__ import annotations
+
+import platform
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from reports.content import build_content, number_blocks
+from reports.data import ReportInputError, SimData, load_certificate_file, load_sim
+from reports.figures import draw_all
+from reports.html import render_html
+from reports.pdf import render_pdf
+from verify.certificate import write_atomic
+
+__all__ = ["ReportInputError", "SimData", "load_certificate_file", "load_sim", "render_report", "write_report",
+           "report_versions"]
+
+
+def report_versions() -> dict[str, str]:
+    """Versions of the packages that lay out the report."""
+    out = {"python": platform.python_version()}
+    for dist in ("matplotlib", "jinja2", "typst"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def render_report(cert: dict[str, Any], sim: SimData | None, command: str) -> tuple[str, bytes]:
+    """The HTML text and the PDF bytes of one report; ``command`` is the command line that reproduces it."""
+    figures = draw_all(cert, sim)
+    content = number_blocks(build_content(cert, sim, command, report_versions()), set(figures))
+    return render_html(content, figures), render_pdf(content, figures)
+
+
+def write_report(out: str | Path, html: str, pdf: bytes) -> tuple[Path, Path]:
+    """Write ``out/report.html`` and ``out/report.pdf``, each atomically (temporary file, then rename)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_atomic(out / "report.html", html)
+    tmp = out / ".report.pdf.tmp"
+    tmp.write_bytes(pdf)
+    tmp.replace(out / "report.pdf")
+    return out / "report.html", out / "report.pdf"
