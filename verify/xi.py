@@ -53,6 +53,7 @@ __all__ = [
     "MinimalGains",
     "minimal_gains",
     "bound_matrices",
+    "safe_tau",
     "certify",
 ]
 
@@ -351,9 +352,18 @@ def _verdict(xi: dict, bounds: dict) -> tuple[str, str]:
                          f"product {xi['product']['m_matrix']['reason']}")
 
 
+def safe_tau(spec: Spec) -> float:
+    """τ = tanh(slope·δ) rounded down by 4 ulp: float tanh and the product may round up by < 1.5 ulp, and
+    the gains must be sized for at most what the smoothed law delivers (:mod:`verify.check` proves it)."""
+    tau = spec.controller.tau
+    for _ in range(4):
+        tau = math.nextafter(tau, 0.0)
+    return tau
+
+
 def _gains_section(spec: Spec, xi: dict, Bs: dict, bounds: dict) -> dict:
     ctl = spec.controller
-    tau = ctl.tau
+    tau = safe_tau(spec)
     formulations = {}
     for f in FORMULATIONS:
         feasible = xi[f]["tau"]["m_matrix"]["holds"] is True
@@ -401,7 +411,7 @@ def certify(spec: Spec, bounds: dict, paper_bounds: dict) -> dict:
         ``not_certified`` needs an exact refutation from attained values; otherwise ``undecided``.
     """
     Bs, section = bound_matrices(spec, bounds, paper_bounds)
-    tau = spec.controller.tau
+    tau = safe_tau(spec)
     xi = {f: formulation_entry(Bs[f], tau) for f in FORMULATIONS}
     verdict, reason = _verdict(xi, bounds)
     return {
