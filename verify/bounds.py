@@ -523,3 +523,11 @@ def compute_bounds(
         else:
             out[name] = MatrixBound(((res[0], res[1]), (res[2], res[3])))  # _ENTRIES is row-major
     return out
+
+
+if __name__ == "__main__":
+    import sys
+
+    from .cli import main
+
+    sys.exit(main())
