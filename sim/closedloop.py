@@ -57,14 +57,18 @@ class ClosedLoop:
     ref : the validated reference.
     law : the control law.
     max_num_steps : CVODES step budget for the whole horizon.
+    horizon : end time of the run (default: the reference's tf); a shorter horizon is for quick checks.
     """
 
     def __init__(self, spec: Spec, model: ArmModel, ref: Reference, law: ControlLaw, *,
-                 max_num_steps: int = 500000):
+                 max_num_steps: int = 500000, horizon: float | None = None):
         self.spec, self.model, self.ref, self.law = spec, model, ref, law
         self.name = f"{law.name}-{ref.trajectory.name}"
         sim = spec.simulation
-        self.tgrid = output_grid(ref.tf, sim.dt)
+        self.horizon = ref.tf if horizon is None else float(horizon)
+        if not 0 < self.horizon <= ref.tf:
+            raise SimError(f"horizon = {horizon!r}: must be in (0, tf = {ref.tf}]")
+        self.tgrid = output_grid(self.horizon, sim.dt)
         t, x, m = ca.SX.sym("t"), ca.SX.sym("x", 4), ca.SX.sym("m", 2)
         q, qd = x[:2], x[2:]
         p, r, rd, rdd = ref.symbolic(t)
@@ -128,7 +132,7 @@ class ClosedLoop:
         if masses.shape[1] != 2:
             raise SimError(f"simulate_batch: masses must have shape (n, 2), got {masses.shape}")
         n = masses.shape[0]
-        final = ca.integrator(self._fname + "_final", "cvodes", self._dae, 0.0, [self.ref.tf], self._opts)
+        final = ca.integrator(self._fname + "_final", "cvodes", self._dae, 0.0, [self.horizon], self._opts)
         batch = final.map(n, "thread", max(1, int(threads)))
         try:
             res = batch(x0=np.tile(self.x0[:, None], (1, n)), p=masses.T)

@@ -6,8 +6,8 @@ IK, not finite differences.
 
 A reference is refused (:class:`~sim.errors.SimError`) when any point of it, or the start point, is outside
 the open annulus |L1 - L2| < ‖p‖ < L1 + L2: on its boundary sin q2 = 0 (the elbow singularity, |C| = 1) and
-outside it eq (2) has no real solution. It is also refused when r1 jumps by 2π because the path crosses the
-branch cut of atan2 (the negative x axis): e = q - r would jump with it.
+outside it eq (2) has no real solution. Eq (2) is evaluated in a frame turned towards the path's centre so that
+r1 is continuous; a path that winds around the base (r1 would jump by 2π, and e = q - r with it) is refused.
 """
 
 from __future__ import annotations
@@ -101,8 +101,12 @@ def reference(traj: Trajectory, arm: Arm) -> Reference:
     lengths = tuple(arm.lengths)
     t = ca.SX.sym("t")
     x, y = world_path(traj, t)
-    q1, q2 = inverse_kinematics(lengths, x, y, traj.elbow)
-    r = ca.vertcat(q1, q2)
+    # eq (2) on the path rotated by the centre's polar angle θc, then q1 += θc: the same angles mod 2π, but
+    # r1 stays continuous for every path that does not wind around the base.
+    theta_c = math.atan2(traj.center[1], traj.center[0])
+    cs, sn = math.cos(theta_c), math.sin(theta_c)
+    q1, q2 = inverse_kinematics(lengths, cs * x + sn * y, -sn * x + cs * y, traj.elbow)
+    r = ca.vertcat(q1 + theta_c, q2)
     rdot = ca.jacobian(r, t)
     rddot = ca.jacobian(rdot, t)
     p = ca.vertcat(x, y)
@@ -127,8 +131,8 @@ def reference(traj: Trajectory, arm: Arm) -> Reference:
     jumps = np.abs(np.diff(r_scan, axis=0)).max(axis=1)
     if np.any(jumps > math.pi / 2):
         k = int(np.argmax(jumps > math.pi / 2))
-        raise SimError(f"{where}: the reference crosses the negative x axis (atan2 branch cut) near "
-                       f"t = {tt[k]:.6g} s; r1 would jump by 2π")
+        raise SimError(f"{where}: the reference winds around the base (r1 would jump by 2π near "
+                       f"t = {tt[k]:.6g} s); not supported")
 
     q0 = np.array(inverse_kinematics(lengths, np.float64(x0), np.float64(y0), traj.elbow), dtype=float)
     q0[0] += 2 * math.pi * round((r_scan[0, 0] - q0[0]) / (2 * math.pi))

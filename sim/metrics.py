@@ -1,0 +1,145 @@
+"""Performance indices and checks of a run (paper Section IV, Table III).
+
+INE = ∫‖e‖₂ dt and INU = ∫‖u‖₂ dt are the integrator's quadratures (:mod:`sim.closedloop`). The rest is read
+off the output grid: peak |u_i|, the first time each |s_i| reaches the boundary layer δ (linear interpolation
+between grid points), and the reachability condition s_i ṡ_i ≤ -η_i |s_i| at every grid point where
+|s_i| ≥ δ, with ṡ evaluated exactly from the plant at that point. These grid checks are a simulation's
+evidence, not a proof between grid points.
+
+The torque floor of a reference is INU of the exact inverse dynamics M(r) r̈ + N(r, ṙ) with nominal masses, a
+CVODES quadrature as well: what a perfect tracker would spend, the yardstick for every controller's INU.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from verify.model import ArmModel
+from verify.spec import Spec
+
+from .closedloop import RunResult
+from .errors import SimError
+from .trajectories import Reference
+
+__all__ = ["reach_times", "reachability", "peak_torque", "torque_floor", "in_certified_box", "mass_tag",
+           "run_name", "run_metrics", "KEEP_VIOLATIONS"]
+
+KEEP_VIOLATIONS = 10
+"""Violating samples listed individually; all of them are counted and grouped into intervals."""
+
+
+def reach_times(t: np.ndarray, s: np.ndarray, delta: float) -> list[float | None]:
+    """For each i, the first time |s_i| ≤ δ (None if never), interpolated linearly between grid points."""
+    out: list[float | None] = []
+    for i in range(s.shape[1]):
+        a = np.abs(s[:, i])
+        inside = np.flatnonzero(a <= delta)
+        if inside.size == 0:
+            out.append(None)
+            continue
+        k = int(inside[0])
+        if k == 0:
+            out.append(float(t[0]))
+            continue
+        w = (a[k - 1] - delta) / (a[k - 1] - a[k])
+        out.append(float(t[k - 1] + w * (t[k] - t[k - 1])))
+    return out
+
+
+def reachability(t: np.ndarray, s: np.ndarray, sdot: np.ndarray, eta, delta: float) -> dict[str, Any]:
+    """Check s_i ṡ_i ≤ -η_i |s_i| wherever |s_i| ≥ δ on the grid.
+
+    Returns ``count`` (violating samples over both components), ``checked`` (samples outside the layer),
+    ``violations`` (the first :data:`KEEP_VIOLATIONS` as {t, i, s, sdot, margin}) and ``intervals`` (every
+    run of consecutive violating samples of one component: {i, t_start, t_end, samples, worst_margin}), with
+    margin = s_i ṡ_i + η_i |s_i| (> 0 is a violation).
+    """
+    eta = np.asarray(eta, dtype=float)
+    outside = np.abs(s) >= delta
+    margin = s * sdot + eta[None, :] * np.abs(s)
+    bad = outside & (margin > 0)
+    rows, cols = np.nonzero(bad)
+    order = np.lexsort((cols, rows))
+    violations = [{"t": float(t[k]), "i": int(i), "s": float(s[k, i]), "sdot": float(sdot[k, i]),
+                   "margin": float(margin[k, i])} for k, i in zip(rows[order][:KEEP_VIOLATIONS],
+                                                                  cols[order][:KEEP_VIOLATIONS], strict=True)]
+    intervals = []
+    for i in range(s.shape[1]):
+        idx = np.flatnonzero(bad[:, i])
+        if idx.size == 0:
+            continue
+        breaks = np.flatnonzero(np.diff(idx) > 1)
+        for a, b in zip(np.r_[0, breaks + 1], np.r_[breaks, idx.size - 1], strict=True):
+            seg = idx[a:b + 1]
+            intervals.append({"i": i, "t_start": float(t[seg[0]]), "t_end": float(t[seg[-1]]),
+                              "samples": int(seg.size), "worst_margin": float(margin[seg, i].max())})
+    intervals.sort(key=lambda v: (v["t_start"], v["i"]))
+    return {"count": int(bad.sum()), "checked": int(outside.sum()), "violations": violations,
+            "intervals": intervals}
+
+
+def peak_torque(u: np.ndarray) -> list[float]:
+    """max_t |u_i(t)| on the output grid."""
+    return [float(v) for v in np.abs(u).max(axis=0)]
+
+
+def torque_floor(spec: Spec, model: ArmModel, ref: Reference) -> float:
+    """∫‖M(r) r̈ + N(r, ṙ)‖₂ dt over [0, tf] with nominal masses, by CVODES quadrature at the spec's tolerances."""
+    t, x = ca.SX.sym("t"), ca.SX.sym("x")
+    tau = ref.torque(model)(t, ca.DM(model.masses))
+    sim = spec.simulation
+    F = ca.integrator("torque_floor", "cvodes", {"t": t, "x": x, "ode": 0 * x, "quad": ca.norm_2(tau)},
+                      0.0, [ref.tf], {"abstol": sim.atol, "reltol": sim.rtol, "quad_err_con": True,
+                                      "max_num_steps": 500000, "disable_internal_warnings": True})
+    try:
+        value = float(F(x0=0.0)["qf"])
+    except RuntimeError as exc:
+        raise SimError(f"torque floor of {ref.trajectory.name!r}: integrator failed: "
+                       f"{str(exc).strip().splitlines()[-1][:200]}") from None
+    if not np.isfinite(value):
+        raise SimError(f"torque floor of {ref.trajectory.name!r}: non-finite value")
+    return value
+
+
+def in_certified_box(spec: Spec, mass_scale: float) -> bool:
+    """True when the true masses M̃_i (1 + s) lie in the certified box |δm_i| ≤ c_i M̃_i."""
+    return all(abs(mass_scale) <= c for c in spec.uncertainty.mass)
+
+
+def mass_tag(mass_scale: float) -> str:
+    """'p0', 'p27', 'm27', 'p12d5' for s = 0, 0.27, -0.27, 0.125."""
+    pct = f"{abs(mass_scale) * 100:.6f}".rstrip("0").rstrip(".")
+    return ("m" if mass_scale < 0 else "p") + pct.replace(".", "d")
+
+
+def run_name(controller: str, trajectory: str, mass_scale: float) -> str:
+    return f"{controller}-{trajectory}-{mass_tag(mass_scale)}"
+
+
+def run_metrics(spec: Spec, result: RunResult, mass_scale: float) -> dict[str, Any]:
+    """The metrics.json entry of one run (layout in CONTRACTS.md, plus the grouped violation intervals)."""
+    a = result.arrays
+    ctl = spec.controller
+    reach = reachability(a["t"], a["s"], a["sdot"], ctl.eta, ctl.delta)
+    q2_lo, q2_hi = spec.uncertainty.q2
+    return {
+        "name": run_name(result.controller, result.trajectory, mass_scale),
+        "controller": result.controller,
+        "trajectory": result.trajectory,
+        "mass_scale": float(mass_scale),
+        "masses": [float(v) for v in result.masses],
+        "in_certified_box": in_certified_box(spec, mass_scale),
+        "q2_in_box": bool(np.all((a["q"][:, 1] >= q2_lo) & (a["q"][:, 1] <= q2_hi))),
+        "INE": result.INE,
+        "INU": result.INU,
+        "peak_torque": peak_torque(a["u"]),
+        "reach_time": reach_times(a["t"], a["s"], ctl.delta),
+        "reachability_violations": reach["count"],
+        "reachability_checked": reach["checked"],
+        "violations": reach["violations"],
+        "violation_intervals": reach["intervals"],
+        "integrator": result.stats,
+    }

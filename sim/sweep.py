@@ -1,0 +1,167 @@
+"""Every controller × trajectory × mass case of a spec, and the batch mode for many mass samples.
+
+Library side of ``python -m sim``: :func:`prepare` checks the certificate against the spec and builds the
+references, gain law and baseline gains once; :func:`run_sweep` runs the runs; :func:`write_outputs` writes
+``DIR/<run>.npz`` and ``DIR/metrics.json`` atomically (each file to a temporary name, then ``os.replace``;
+metrics.json last, so its presence means the set is complete).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from verify.gains import GainError, GainLaw, gain_law
+from verify.model import ArmModel
+from verify.spec import Spec, spec_sha256, spec_to_dict
+
+from .closedloop import ClosedLoop, RunResult
+from .controllers import baseline_gains, control_law
+from .errors import SimError
+from .metrics import run_metrics, torque_floor
+from .trajectories import Reference, reference
+
+__all__ = ["Setup", "Sweep", "prepare", "check_certificate", "run_sweep", "simulate_batch", "write_outputs",
+           "NPZ_ARRAYS"]
+
+NPZ_ARRAYS = ("t", "q", "qdot", "r", "rdot", "rddot", "e", "s", "sdot", "u", "K", "ee", "ee_ref")
+_CERTIFIED_SECTIONS = ("arm", "uncertainty", "controller")
+
+
+def check_certificate(spec: Spec, certificate: dict[str, Any]) -> None:
+    """Refuse a certificate whose hash does not match its content or that was made for another design.
+
+    The sections that the certificate's numbers depend on (arm, uncertainty, controller) must equal the
+    spec's; trajectories and simulation settings may differ.
+    """
+    if not isinstance(certificate, dict):
+        raise SimError("certificate: expected a JSON object")
+    if "sha256" in certificate:
+        from verify.certificate import certificate_hash
+
+        if certificate_hash(certificate) != certificate["sha256"]:
+            raise SimError(f"certificate.sha256 = {certificate['sha256']!r}: does not match the content")
+    if "spec" in certificate:
+        mine = spec_to_dict(spec)
+        for key in _CERTIFIED_SECTIONS:
+            if certificate["spec"].get(key) != mine[key]:
+                raise SimError(f"certificate.spec.{key} = {json.dumps(certificate['spec'].get(key))}: "
+                               f"the certificate was made for another design (spec has {json.dumps(mine[key])})")
+
+
+@dataclass
+class Setup:
+    """What every run of a spec shares."""
+
+    spec: Spec
+    model: ArmModel
+    references: dict[str, Reference]
+    gains: GainLaw | None
+    baselines: dict[str, dict[str, Any]]
+    certificate_sha256: str | None = None
+
+
+def prepare(spec: Spec, certificate: dict[str, Any] | None) -> Setup:
+    """Validate references and certificate; build the gain law (if ``proposed`` runs) and baseline gains."""
+    model = ArmModel(spec.arm)
+    refs = {t.name: reference(t, spec.arm) for t in spec.trajectory}
+    gains = None
+    if "proposed" in spec.simulation.controllers:
+        if certificate is None:
+            raise SimError("controller 'proposed' needs a certificate")
+        check_certificate(spec, certificate)
+        try:
+            gains = gain_law(spec, certificate)
+        except GainError as exc:
+            raise SimError(f"certificate {exc}") from None
+    baselines = {}
+    if {"componentwise", "vector"} & set(spec.simulation.controllers):
+        baselines = {name: baseline_gains(spec, model, ref) for name, ref in refs.items()}
+    sha = certificate.get("sha256") if isinstance(certificate, dict) else None
+    return Setup(spec, model, refs, gains, baselines, sha)
+
+
+@dataclass
+class Sweep:
+    """Results of :func:`run_sweep`: the metrics entries and the runs, in the same order."""
+
+    setup: Setup
+    metrics: list[dict[str, Any]] = field(default_factory=list)
+    results: list[RunResult] = field(default_factory=list)
+    reference: list[dict[str, Any]] = field(default_factory=list)
+
+    def document(self) -> dict[str, Any]:
+        """The metrics.json document."""
+        st = self.setup
+        return {"spec_sha256": spec_sha256(st.spec), "certificate_sha256": st.certificate_sha256,
+                "runs": self.metrics, "reference": self.reference,
+                "baseline_gains": st.baselines}
+
+
+def run_sweep(setup: Setup, on_run: Callable[[str], None] | None = None) -> Sweep:
+    """Run every controller × trajectory × mass case; ``on_run(name)`` is called after each run."""
+    spec = setup.spec
+    sweep = Sweep(setup)
+    for tname, ref in setup.references.items():
+        sweep.reference.append({"trajectory": tname, "INU": torque_floor(spec, setup.model, ref)})
+        for cname in spec.simulation.controllers:
+            law = control_law(cname, spec, setup.model, ref, setup.gains, setup.baselines.get(tname))
+            loop = ClosedLoop(spec, setup.model, ref, law)
+            for scale in spec.simulation.mass_scale:
+                result = loop.simulate(np.asarray(spec.arm.masses) * (1.0 + scale))
+                entry = run_metrics(spec, result, scale)
+                entry["gains"] = law.gains
+                sweep.metrics.append(entry)
+                sweep.results.append(result)
+                if on_run is not None:
+                    on_run(entry["name"])
+    return sweep
+
+
+def simulate_batch(setup: Setup, controller: str, trajectory: str, masses, threads: int = 2) -> dict[str, Any]:
+    """INE, INU and final state of many true-mass samples ``masses`` (n, 2) in one mapped CasADi call."""
+    if trajectory not in setup.references:
+        raise SimError(f"trajectory = {trajectory!r}: not in the spec ({', '.join(setup.references)})")
+    ref = setup.references[trajectory]
+    law = control_law(controller, setup.spec, setup.model, ref, setup.gains, setup.baselines.get(trajectory))
+    return ClosedLoop(setup.spec, setup.model, ref, law).simulate_batch(masses, threads)
+
+
+def _replace_into(path: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_outputs(sweep: Sweep, out: str | Path) -> list[Path]:
+    """Write every run's npz, then metrics.json, each atomically; return the paths written."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for entry, result in zip(sweep.metrics, sweep.results, strict=True):
+        buf = io.BytesIO()
+        np.savez(buf, **{k: result.arrays[k] for k in NPZ_ARRAYS})
+        path = out / f"{entry['name']}.npz"
+        _replace_into(path, buf.getvalue())
+        written.append(path)
+    text = json.dumps(sweep.document(), indent=1, sort_keys=True, ensure_ascii=False, allow_nan=False) + "\n"
+    path = out / "metrics.json"
+    _replace_into(path, text.encode("utf-8"))
+    written.append(path)
+    return written
+
