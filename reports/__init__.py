@@ -6,6 +6,7 @@ Public API: :func:`render_report` (certificate + simulation -> HTML text and PDF
 
 from __future__ import annotations
 
+import os
 import platform
 from importlib import metadata
 from pathlib import Path
@@ -48,4 +49,8 @@ def write_report(out: str | Path, html: str, pdf: bytes) -> tuple[Path, Path]:
     tmp = out / ".report.pdf.tmp"
     tmp.write_bytes(pdf)
     tmp.replace(out / "report.pdf")
+    # write_atomic's temporary file is private (0600); a report is meant to be read, so follow the umask.
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(out / "report.html", 0o666 & ~umask)
     return out / "report.html", out / "report.pdf"

@@ -201,6 +201,9 @@ def _table1_rows(cert: dict[str, Any], model: ArmModel) -> list[Row]:
 
 def _uncertainty_rows(cert: dict[str, Any]) -> list[Row]:
     rows = []
+    if "max_uncertainty" not in cert:
+        return [["27 % claim", "feasible gains up to 27 % in both link masses",
+                 "the certificate was made without the maximal-uncertainty search", flag("not checked", None)]]
     for f, mu in cert["max_uncertainty"].items():
         holds = mu["incremental"] >= PAPER_UNCERTAINTY
         rows.append([f"27 % claim ({f})", "feasible gains up to 27 % in both link masses",

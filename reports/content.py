@@ -39,21 +39,30 @@ def _verdict(cert: dict[str, Any]) -> dict[str, Any]:
            f"{angle(q2[1])}] rad")
     rows = []
     for f, xi in cert["xi"].items():
-        mu = cert["max_uncertainty"][f]
+        mu = cert.get("max_uncertainty", {}).get(f, {})
         rows.append([f, flag(_yn(xi["m_matrix"]["holds"]), xi["m_matrix"]["holds"]),
                      flag(_yn(xi["tau"]["m_matrix"]["holds"]), xi["tau"]["m_matrix"]["holds"]),
-                     pct(mu["uniform"]), pct(mu["uniform_tau"]), pct(mu["incremental"])])
+                     pct(mu.get("uniform")), pct(mu.get("uniform_tau")), pct(mu.get("incremental"))])
     return {
         "kind": "verdict",
         "status": cert["verdict"],
         "label": VERDICT_LABEL[cert["verdict"]],
         "reason": cert["verdict_reason"],
         "uncertainty": unc,
-        "formulation": cert["gains"]["default_formulation"],
+        "formulation": _formulations(cert),
         "table": table("tab-verdict", "Feasibility at this box and maximal uncertainty, by formulation",
                        ["Formulation", "ξ M-matrix", "τI - B M-matrix", "Max uniform c", "Max uniform c (τ)",
                         "Incremental (paper)"], rows),
     }
+
+
+def _formulations(cert: dict[str, Any]) -> str:
+    """Which formulations certify the box, and which one the gains use."""
+    xi = cert["xi"]
+    plain = [f for f, x in xi.items() if x["m_matrix"]["holds"]]
+    tau = [f for f, x in xi.items() if x["tau"]["m_matrix"]["holds"]]
+    return (f"ξ an M-matrix for: {', '.join(plain) or 'none'}; τI - B an M-matrix for: {', '.join(tau) or 'none'}; "
+            f"gains use: {cert['gains']['default_formulation']}")
 
 
 def _yn(v: bool | None) -> str:
@@ -65,15 +74,15 @@ def _design(cert: dict[str, Any]) -> list[dict[str, Any]]:
     arm, unc, ctl = spec["arm"], spec["uncertainty"], spec["controller"]
     g = cert["gains"]
     rows = [
-        ["M̃1, M̃2 (nominal masses)", "10 kg, 1 kg", f"{num(arm['masses'][0])} kg, {num(arm['masses'][1])} kg"],
-        ["L1, L2", "1 m", f"{num(arm['lengths'][0])} m, {num(arm['lengths'][1])} m"],
-        ["δm1", "0.27 M̃1", f"|δm1| ≤ {num(unc['mass'][0])} M̃1"],
-        ["δm2", "0.27 M̃2", f"|δm2| ≤ {num(unc['mass'][1])} M̃2"],
+        ["M̃1, M̃2 (nominal masses)", "10 kg, 1 kg", f"{arm['masses'][0]:g} kg, {arm['masses'][1]:g} kg"],
+        ["L1, L2", "1 m", f"{arm['lengths'][0]:g} m, {arm['lengths'][1]:g} m"],
+        ["δm1", "0.27 M̃1", f"|δm1| ≤ {unc['mass'][0]:g} M̃1"],
+        ["δm2", "0.27 M̃2", f"|δm2| ≤ {unc['mass'][1]:g} M̃2"],
         ["q2 range of the bounds", "[0, π] (step 2)", f"[{angle(unc['q2'][0])}, {angle(unc['q2'][1])}] rad"],
-        ["λ1, λ2", "5", ", ".join(num(v) for v in ctl["lambda"])],
-        ["η1, η2", "0.01", ", ".join(num(v) for v in ctl["eta"])],
-        ["tanh slope (eq 26)", "1000", num(ctl["tanh_slope"])],
-        ["boundary layer δ, τ = tanh(slope·δ)", "-", f"δ = {num(g['boundary_layer'])}, τ = {num(g['tau'], 6)}"],
+        ["λ1, λ2", "5", ", ".join(f"{v:g}" for v in ctl["lambda"])],
+        ["η1, η2", "0.01", ", ".join(f"{v:g}" for v in ctl["eta"])],
+        ["tanh slope (eq 26)", "1000", f"{ctl['tanh_slope']:g}"],
+        ["boundary layer δ, τ = tanh(slope·δ)", "-", f"δ = {g['boundary_layer']:g}, τ = {num(g['tau'], 6)}"],
         ["formulation of the gains", "paper", g["default_formulation"]],
         ["G = Mo⁻¹ (q2 = π/2)", {"m": [["12", "1"], ["1", "1"]], "sup": "-1"},
          {**mat(_mo_half_pi(cert)), "sup": "-1"}],
@@ -84,10 +93,10 @@ def _design(cert: dict[str, Any]) -> list[dict[str, Any]]:
     ]
     traj_rows = []
     for t in spec["trajectory"]:
-        shape = (f"radius {num(t['radius'])} m" if t["kind"] == "circle"
-                 else f"length {num(t['length'])} m, width {num(t['width'])} m")
-        traj_rows.append([t["name"], t["kind"], f"({num(t['center'][0])}, {num(t['center'][1])}) m", shape,
-                          f"{num(t['tf'])} s", f"({num(t['start'][0])}, {num(t['start'][1])}) m", t["elbow"]])
+        shape = (f"radius {t['radius']:g} m" if t["kind"] == "circle"
+                 else f"length {t['length']:g} m, width {t['width']:g} m")
+        traj_rows.append([t["name"], t["kind"], f"({t['center'][0]:g}, {t['center'][1]:g}) m", shape,
+                          f"{t['tf']:g} s", f"({t['start'][0]:g}, {t['start'][1]:g}) m", t["elbow"]])
     return [
         para("The design under analysis, beside the paper's Table I. The paper's procedure evaluates ΔG with Mo "
              "frozen at q2 = π/2 at the maximiser of ‖ΔG‖₂; the sound suprema are entrywise over the whole box, "
@@ -148,6 +157,8 @@ def _bounds(cert: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def _uncertainty(cert: dict[str, Any]) -> list[dict[str, Any]]:
+    if "max_uncertainty" not in cert:
+        return [para("Not computed: the certificate was made without the maximal-uncertainty search.")]
     rows = []
     for f, mu in cert["max_uncertainty"].items():
         rows.append([f, pct(mu["uniform"]), pct(mu["uniform_tau"]), pct(mu["incremental"]),
@@ -201,8 +212,8 @@ def _simulation(sim: SimData | None, trajectories: list[str]) -> list[dict[str, 
     reach = (f"Reachability check: over the {len(inside)} runs of the proposed controller inside the certified "
              f"box, {v} samples violate s_i·ṡ_i ≤ -η_i|s_i| where |s_i| ≥ δ.")
     blocks = [
-        para("INE = ∫‖e‖ dt [rad·s]; INU = ∫‖u‖ dt [N·m·s]; floor: the INU of the torque that tracks the "
-             "reference exactly (inverse dynamics), which no controller can beat; reach: the first time |s_i| "
+        para("INE = ∫‖e‖ dt [rad·s]; INU = ∫‖u‖ dt [N·m·s]; floor: the INU of the exact inverse-dynamics "
+             "torque M(r) r̈ + N(r, ṙ) along the reference with nominal masses; reach: the first time |s_i| "
              "≤ δ [s]; violations: samples where the reaching condition fails outside the boundary layer."),
         table("tab-sim", "Simulation (analogue of the paper's Table III) for every controller, reference and mass "
               "case", ["Reference", "Controller", "Masses", "In box", "INE", "INU", "Floor", "INU/floor",

@@ -17,15 +17,14 @@ import numpy as np
 
 from verify.certificate import certificate_hash
 
-__all__ = ["ReportInputError", "SimData", "RUN_ARRAYS", "check_certificate", "load_certificate_file",
-           "load_sim", "mass_tag"]
+__all__ = ["ReportInputError", "SimData", "RUN_ARRAYS", "check_certificate", "load_certificate_file", "load_sim"]
 
 RUN_ARRAYS = ("t", "q", "qdot", "r", "rdot", "rddot", "e", "s", "u", "K", "ee", "ee_ref")
 FORMULATION_KEYS = ("paper", "separated", "product")
 _MATRIX_BOUNDS = ("delta_G", "M_inv", "delta_G_M_o", "abs_delta_G_abs_M_o")
 _REQUIRED = (
     "schema_version", "spec", "spec_sha256", "box", "bounds", "verdict", "verdict_reason", "xi",
-    "paper_procedure", "max_uncertainty", "gains", "software", "sha256",
+    "paper_procedure", "gains", "software", "sha256",
 )
 _RUN_KEYS = ("name", "controller", "trajectory", "mass_scale", "in_certified_box", "INE", "INU", "peak_torque",
              "reach_time", "reachability_violations")
@@ -78,8 +77,9 @@ def check_certificate(cert: Any, where: str = "certificate") -> None:
         _get(cert, f"xi.{f}.symmetric_pd.margin", where)
         _get(cert, f"xi.{f}.tau.value", where)
         _get(cert, f"xi.{f}.tau.m_matrix.holds", where)
-        for part in ("uniform", "uniform_tau", "incremental", "frontier"):
-            _get(cert, f"max_uncertainty.{f}.{part}", where)
+        if "max_uncertainty" in cert:  # optional: `verify.bounds --no-max-uncertainty` leaves it out
+            for part in ("uniform", "uniform_tau", "incremental", "frontier"):
+                _get(cert, f"max_uncertainty.{f}.{part}", where)
         _matrix(cert, f"gains.formulations.{f}.inverse", where, nullable=True)
     for part in ("delta_G", "M_inv_abs"):
         _matrix(cert, f"paper_procedure.{part}", where)
@@ -101,11 +101,6 @@ def load_certificate_file(path: str | Path) -> dict[str, Any]:
         raise ReportInputError(f"{path}: not valid JSON: {str(exc).splitlines()[0]}") from None
     check_certificate(cert, str(path))
     return cert
-
-
-def mass_tag(scale: float) -> str:
-    """The run-name tag of a mass case: 0 -> "p0", 0.27 -> "p27", -0.27 -> "m27"."""
-    return ("m" if scale < 0 else "p") + f"{abs(scale) * 100:g}".replace(".", "_")
 
 
 @dataclass

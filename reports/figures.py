@@ -141,6 +141,8 @@ def _series(sim: SimData, groups: dict[str, list[dict[str, Any]]], kind: str, de
             for k, m in enumerate(metas):
                 a = sim.runs[m["name"]]
                 ax.plot(a["t"], a[key][:, j], label=_label(m["mass_scale"]), **_style(k, len(metas)))
+            if kind == "torque":
+                _clip_transient(ax, [sim.runs[m["name"]] for m in metas], key, j)
             if kind == "sliding":
                 # Linear inside the boundary layer, logarithmic beyond: both the reaching phase and whether
                 # s stays within ±δ are visible.
@@ -161,10 +163,29 @@ def _series(sim: SimData, groups: dict[str, list[dict[str, Any]]], kind: str, de
     return _svg(fig)
 
 
+def _clip_transient(ax: plt.Axes, runs: list[dict[str, np.ndarray]], key: str, j: int) -> None:
+    """Scale the axis to the motion after the first 5 % of the time, so an initial spike does not flatten
+    the rest; say so on the plot when something is cut off (the peaks are in the simulation table)."""
+    t_end = max(float(a["t"][-1]) for a in runs)
+    late = np.concatenate([a[key][a["t"] >= 0.05 * t_end, j] for a in runs])
+    full = np.concatenate([a[key][:, j] for a in runs])
+    if late.size == 0:
+        return
+    lo, hi = float(late.min()), float(late.max())
+    pad = 0.15 * max(hi - lo, 1e-9)
+    lo, hi = lo - pad, hi + pad
+    if full.min() < lo or full.max() > hi:
+        ax.set_ylim(lo, hi)
+        peak = float(full[np.argmax(np.abs(full))])
+        ax.text(0.98, 0.04, f"initial transient off scale (extreme {peak:.4g})", transform=ax.transAxes,
+                ha="right", va="bottom", fontsize=7, color="#444444",
+                bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1})
+
+
 def draw_all(cert: dict[str, Any], sim: SimData | None) -> dict[str, str]:
     """Every figure of the report as SVG text, by name (the simulation's figures only when ``sim`` is given)."""
     with plt.rc_context(_RC):
-        out = {"frontier": _frontier(cert)}
+        out = {"frontier": _frontier(cert)} if "max_uncertainty" in cert else {}
         if sim is not None:
             groups = _groups(sim)
             if groups:

@@ -61,6 +61,7 @@ def vec(v: Any, sig: int = 4) -> str:
 
 def flag(text: str, ok: bool | None) -> dict[str, str]:
     """A finding: ``ok`` True (agrees/holds), False (differs/fails), None (not decided)."""
+    ok = None if ok is None else bool(ok)  # numpy booleans are not `True`
     return {"s": text, "c": "ok" if ok is True else "bad" if ok is False else "undecided"}
 
 

@@ -11,7 +11,7 @@
 #show figure.where(kind: table): set figure.caption(position: top)
 #show figure: set block(breakable: true)
 #show figure.caption: set text(size: 9pt)
-#set table(inset: (x: 3.5pt, y: 3pt), stroke: (x, y) => if y == 0 { (bottom: 0.8pt) } else { (bottom: 0.3pt + luma(190)) })
+#set table(inset: (x: 3.5pt, y: 3.5pt), stroke: (x, y) => if y == 0 { (bottom: 0.8pt) } else { (bottom: 0.3pt + luma(190)) })
 
 #let palette = (
   ok: (fg: rgb("#0b6e3b"), bg: rgb("#e3f4ea"), mark: "✓ "),
@@ -56,7 +56,7 @@
         b.reason
         parbreak()
         grid(columns: (auto, 1fr), column-gutter: 8pt, row-gutter: 4pt,
-          strong("Uncertainty"), b.uncertainty, strong("Formulation"), b.formulation)
+          strong("Uncertainty"), b.uncertainty, strong("Formulations"), b.formulation)
       })
       tbl(b.table)
     } else if b.kind == "p" {
