@@ -274,12 +274,13 @@ def _enclose(group: _Group, k: np.ndarray, lo: np.ndarray, hi: np.ndarray):
     mlo, mhi = flo[:, n:], fhi[:, n:]
     # Mean-value form over the reduced box (J over the larger box encloses J over the smaller one).
     dx_lo, dx_hi = lo - mid, hi - mid
-    terms = np.maximum.reduce([jlo * dx_lo, jlo * dx_hi, jhi * dx_lo, jhi * dx_hi])
+    with np.errstate(invalid="ignore"):  # inf·0 on a degenerate dimension: NaN, then taken as +inf
+        terms = np.maximum.reduce([jlo * dx_lo, jlo * dx_hi, jhi * dx_lo, jhi * dx_hi])
+        smear = np.maximum(np.abs(jlo), np.abs(jhi)) * (hi - lo)
     terms = np.where(np.isnan(terms), np.inf, terms)
     mean_value = mhi[k, cols] + np.sum(terms, axis=0)
     mean_value = np.nextafter(np.nextafter(mean_value, np.inf), np.inf)  # covers the float sum of 4 terms
     ub = np.minimum(natural, mean_value)
-    smear = np.maximum(np.abs(jlo), np.abs(jhi)) * (hi - lo)
     smear = np.where(np.isfinite(smear), smear, (hi - lo) * 1e300)
     return ub, lo, hi, mid, mlo[k, cols], smear
 
