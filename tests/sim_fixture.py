@@ -1,0 +1,47 @@
+"""A stand-in gains section for the simulation tests, built from numbers computed here.
+
+The real certificate comes from :mod:`verify`; these tests exercise the gain law and the closed loop, so they
+only need plausible bounds: B = sup |ΔG Mo| (Mo at the same q2) and |M⁻¹| over a grid of the box, inflated by
+5 % + 1e-3. Sampled, hence not a proof, and not used for any claim.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from verify.model import ArmModel
+
+
+def sampled_bounds(spec, n=(21, 21, 181)):
+    """(B, M_inv_upper): inflated grid maxima of |ΔG Mo| and |M⁻¹| over the spec's box."""
+    model = ArmModel(spec.arm)
+    bf = model.box_functions()
+    f = ca.Function("f", [bf["x"]], [ca.fabs(bf["delta_G_M_o"]), ca.fabs(bf["M_inv"])])
+    (c1, c2), (M1, M2) = spec.uncertainty.mass, spec.arm.masses
+    lo, hi = spec.uncertainty.q2
+    g = np.stack(np.meshgrid(np.linspace(-c1 * M1, c1 * M1, n[0]), np.linspace(-c2 * M2, c2 * M2, n[1]),
+                             np.linspace(lo, hi, n[2])), -1).reshape(-1, 3).T
+    B, Mi = (np.asarray(v).reshape(2, 2, -1, order="F").max(-1) for v in f.map(g.shape[1])(g))
+    return 1.05 * B + 1e-3, 1.05 * Mi + 1e-3
+
+
+def gains_certificate(spec, *, B=None, M_inv_upper=None, inverse_scale=1.0, formulation="paper"):
+    """A dict holding just the ``gains`` section (CONTRACTS.md layout) for ``spec``.
+
+    ``inverse_scale`` < 1 plants gains that are too small.
+    """
+    if B is None or M_inv_upper is None:
+        B0, Mi0 = sampled_bounds(spec)
+        B = B0 if B is None else B
+        M_inv_upper = Mi0 if M_inv_upper is None else M_inv_upper
+    ctl = spec.controller
+    matrix = ctl.tau * np.eye(2) - np.asarray(B)
+    inverse = np.linalg.inv(matrix)
+    assert np.all(inverse >= 0), "stand-in B must leave tau I - B a nonsingular M-matrix"
+    entry = {"matrix": matrix.tolist(), "inverse": (inverse_scale * inverse).tolist(), "feasible": True}
+    if inverse_scale != 1.0:
+        entry["matrix"] = np.linalg.inv(inverse_scale * inverse).tolist()
+    return {"gains": {"tau": ctl.tau, "slope": ctl.tanh_slope, "boundary_layer": ctl.delta,
+                      "c2": spec.uncertainty.mass[1], "default_formulation": "paper",
+                      "M_inv_upper": np.asarray(M_inv_upper).tolist(), "formulations": {formulation: entry}}}
