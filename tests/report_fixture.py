@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from reports.data import mass_tag
+from sim.metrics import mass_tag
 from verify.certificate import SCHEMA_VERSION, seal, software_versions
 from verify.model import forward_kinematics, inverse_kinematics
 from verify.spec import default_spec, spec_sha256, spec_to_dict
