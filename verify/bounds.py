@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from .graph import Program, walk
+from .graph import Program
 from .interval import NumpyIntervals
 from .model import ArmModel, spectral_norm_sym2
 from .simplify import SYMBOLS, simplify_entry, to_casadi
@@ -249,7 +249,7 @@ def evaluate(spec: Spec, name: str, x, q2_for_M_o: float | None = None):
 # --------------------------------------------------------------------------------------------------------------
 def _interval(program: Program, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Enclosures of all outputs over boxes: lo, hi of shape (3, n) -> arrays (n_outputs, n)."""
-    out = walk(program, [list(zip(lo, hi))], _IA)[0]
+    out = _IA.walk(program, [list(zip(lo, hi))])[0]
     return np.array([o[0] for o in out]), np.array([o[1] for o in out])
 
 

@@ -65,7 +65,8 @@ def summary(doc: dict, console: Console) -> None:
                           b["status"][i][j])
     console.print(t)
     x = Table(title="ξ = I − B: K ≥ ξ⁻¹|φ̂| feasible iff ξ is a nonsingular M-matrix (paper: Remark 2 asks PD)")
-    for col in ("formulation", "ξ", "M-matrix", "x (certificate)", "sym. part PD (margin)", f"τ = {doc['gains']['tau']:.4f}"):
+    tau = f"τI − B M-matrix, τ = {doc['gains']['tau']:.4f}"
+    for col in ("formulation", "ξ", "M-matrix", "x (certificate)", "sym. part PD (margin)", tau):
         x.add_column(col)
     for f, e in doc["xi"].items():
         m = e["m_matrix"]

@@ -12,7 +12,9 @@ Every rule returns an enclosure of the exact real result for all reals in the op
 * a NaN from ``inf - inf`` or ``0 · inf`` becomes the whole line; division by an interval holding 0 gives
   the whole line.
 
-The rules are methods named after CasADi opcodes, so :func:`verify.graph.walk` can drive them.
+The rules are methods named after CasADi opcodes, so :func:`verify.graph.walk` can drive them. They produce
+inf and NaN on purpose and rely on the caller to silence numpy's warnings for the whole walk
+(:meth:`NumpyIntervals.walk`), which is much cheaper than doing it per operation.
 """
 
 from __future__ import annotations
@@ -36,13 +38,8 @@ def _up(x):
 
 def _out(lo, hi):
     """Round outwards and turn NaN (undefined forms) into the whole line."""
-    lo = _down(lo)
-    hi = _up(hi)
-    if np.isnan(lo).any():
-        lo = np.where(np.isnan(lo), -_INF, lo)
-    if np.isnan(hi).any():
-        hi = np.where(np.isnan(hi), _INF, hi)
-    return lo, hi
+    # fmax/fmin return the non-NaN operand: NaN ends become -inf / +inf in one pass.
+    return np.fmax(_down(lo), -_INF), np.fmin(_up(hi), _INF)
 
 
 def point(x):
@@ -58,6 +55,13 @@ def contains(iv, x) -> np.ndarray:
 
 class NumpyIntervals:
     """Interval rules for :func:`verify.graph.walk`; values are ``(lo, hi)`` array pairs."""
+
+    def walk(self, program, inputs):
+        """:func:`verify.graph.walk` with numpy's floating-point warnings silenced (inf, NaN are intended)."""
+        from .graph import walk
+
+        with np.errstate(all="ignore"):
+            return walk(program, inputs, self)
 
     def const(self, c, like):
         shape = np.shape(like[0]) if like is not None else ()
@@ -77,11 +81,10 @@ class NumpyIntervals:
         return 2.0 * a[0], 2.0 * a[1]  # exact unless it overflows to ±inf, which is still an enclosure
 
     def mul(self, a, b):
-        with np.errstate(invalid="ignore"):
-            p = (a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1])
-            lo = np.minimum(np.minimum(p[0], p[1]), np.minimum(p[2], p[3]))
-            hi = np.maximum(np.maximum(p[0], p[1]), np.maximum(p[2], p[3]))
-            # 0·inf is NaN in floats; np.minimum propagates it and _out widens it to the whole line.
+        p = (a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1])
+        lo = np.minimum(np.minimum(p[0], p[1]), np.minimum(p[2], p[3]))
+        hi = np.maximum(np.maximum(p[0], p[1]), np.maximum(p[2], p[3]))
+        # 0·inf is NaN in floats; np.minimum propagates it and _out widens it to the whole line.
         return _out(lo, hi)
 
     def sq(self, a):
@@ -93,8 +96,7 @@ class NumpyIntervals:
 
     def inv(self, a):
         straddles = (a[0] <= 0) & (a[1] >= 0)
-        with np.errstate(divide="ignore"):
-            lo, hi = _out(1.0 / a[1], 1.0 / a[0])
+        lo, hi = _out(1.0 / a[1], 1.0 / a[0])
         return np.where(straddles, -_INF, lo), np.where(straddles, _INF, hi)
 
     def div(self, a, b):
@@ -129,20 +131,19 @@ class NumpyIntervals:
 def _periodic(fn, a, phase):
     """Enclosure of sin or cos: extrema sit at x = (n + phase)·π, a maximum for even n, a minimum for odd n."""
     lo, hi = a
-    with np.errstate(invalid="ignore"):
-        fa, fb = fn(lo), fn(hi)
-        vlo = np.minimum(fa, fb) - TRIG_SLACK
-        vhi = np.maximum(fa, fb) + TRIG_SLACK
-        ta = lo / _PI - phase
-        tb = hi / _PI - phase
-        margin = 1e-9 * (1.0 + np.abs(ta) + np.abs(tb))  # the float π and division errors are far smaller
-        n_lo = np.ceil(ta - margin)
-        n_hi = np.floor(tb + margin)
-        count = n_hi - n_lo + 1  # extrema that may lie in [lo, hi]
-        first_even = np.mod(n_lo, 2) == 0
-        has_max = (count >= 2) | ((count == 1) & first_even)
-        has_min = (count >= 2) | ((count == 1) & ~first_even)
-        wide = ~np.isfinite(lo) | ~np.isfinite(hi) | (count > 2)
+    fa, fb = fn(lo), fn(hi)
+    vlo = np.minimum(fa, fb) - TRIG_SLACK
+    vhi = np.maximum(fa, fb) + TRIG_SLACK
+    ta = lo / _PI - phase
+    tb = hi / _PI - phase
+    margin = 1e-9 * (1.0 + np.abs(ta) + np.abs(tb))  # the float π and division errors are far smaller
+    n_lo = np.ceil(ta - margin)
+    n_hi = np.floor(tb + margin)
+    count = n_hi - n_lo + 1  # extrema that may lie in [lo, hi]
+    first_even = np.mod(n_lo, 2) == 0
+    has_max = (count >= 2) | ((count == 1) & first_even)
+    has_min = (count >= 2) | ((count == 1) & ~first_even)
+    wide = ~np.isfinite(lo) | ~np.isfinite(hi) | (count > 2)
     vhi = np.where(has_max | wide, 1.0, np.minimum(vhi, 1.0))
     vlo = np.where(has_min | wide, -1.0, np.maximum(vlo, -1.0))
     return vlo, vhi
