@@ -69,7 +69,7 @@ def main(argv=None) -> int:
         spec = load_spec(args.spec)
         setup = prepare(spec, _certificate(spec, args.cert))
     except (SpecError, SimError) as exc:
-        err.print(f"error: {exc}", markup=False, highlight=False)
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     runs = len(spec.trajectory) * len(spec.simulation.controllers) * len(spec.simulation.mass_scale)
     start = time.perf_counter()
@@ -79,11 +79,11 @@ def main(argv=None) -> int:
             task = progress.add_task("simulating", total=runs)
             sweep = run_sweep(setup, on_run=lambda name: progress.update(task, advance=1, description=name))
     except SimError as exc:
-        err.print(f"error: {exc}", markup=False, highlight=False)
+        print(f"error: {exc}", file=sys.stderr)
         return 1
     elapsed = time.perf_counter() - start
     written = write_outputs(sweep, args.out)
-    console = Console()
+    console = Console() if sys.stdout.isatty() else Console(width=160)
     console.print(_table(sweep))
     console.print(f"{runs} runs in {elapsed:.2f} s; wrote {len(written)} files to {args.out}")
     return 0

@@ -6,15 +6,15 @@ between grid points), and the reachability condition s_i ṡ_i ≤ -η_i |s_i| a
 |s_i| ≥ δ, with ṡ evaluated exactly from the plant at that point. These grid checks are a simulation's
 evidence, not a proof between grid points.
 
-The torque floor of a reference is INU of the exact inverse dynamics M(r) r̈ + N(r, ṙ) with nominal masses, a
-CVODES quadrature as well: what a perfect tracker would spend, the yardstick for every controller's INU.
+The torque floor of a reference is INU of the exact inverse dynamics M(r) r̈ + N(r, ṙ) with nominal masses
+(adaptive composite Gauss-Legendre): what a perfect tracker would spend, the yardstick for every controller's
+INU.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
 from verify.model import ArmModel
@@ -86,22 +86,34 @@ def peak_torque(u: np.ndarray) -> list[float]:
     return [float(v) for v in np.abs(u).max(axis=0)]
 
 
-def torque_floor(spec: Spec, model: ArmModel, ref: Reference) -> float:
-    """∫‖M(r) r̈ + N(r, ṙ)‖₂ dt over [0, tf] with nominal masses, by CVODES quadrature at the spec's tolerances."""
-    t, x = ca.SX.sym("t"), ca.SX.sym("x")
-    tau = ref.torque(model)(t, ca.DM(model.masses))
-    sim = spec.simulation
-    F = ca.integrator("torque_floor", "cvodes", {"t": t, "x": x, "ode": 0 * x, "quad": ca.norm_2(tau)},
-                      0.0, [ref.tf], {"abstol": sim.atol, "reltol": sim.rtol, "quad_err_con": True,
-                                      "max_num_steps": 500000, "disable_internal_warnings": True})
-    try:
-        value = float(F(x0=0.0)["qf"])
-    except RuntimeError as exc:
-        raise SimError(f"torque floor of {ref.trajectory.name!r}: integrator failed: "
-                       f"{str(exc).strip().splitlines()[-1][:200]}") from None
-    if not np.isfinite(value):
-        raise SimError(f"torque floor of {ref.trajectory.name!r}: non-finite value")
-    return value
+def torque_floor(spec: Spec, model: ArmModel, ref: Reference, *, rel_tol: float = 1e-12) -> float:
+    """∫‖M(r) r̈ + N(r, ṙ)‖₂ dt over [0, tf] with nominal masses.
+
+    Composite 10-point Gauss-Legendre on 2^k equal panels, k raised until two successive estimates agree to
+    ``rel_tol`` (the integrand is a smooth function of t given in closed form, so this converges fast; an
+    ODE quadrature at the loop's tolerances would carry its ~1e-7 relative error into the yardstick).
+    """
+    tau = ref.torque(model)
+    masses = np.asarray(model.masses, dtype=float)
+    nodes, weights = np.polynomial.legendre.leggauss(10)
+
+    def estimate(panels: int) -> float:
+        edges = np.linspace(0.0, ref.tf, panels + 1)
+        half = 0.5 * np.diff(edges)
+        t = ((edges[:-1] + half)[:, None] + half[:, None] * nodes[None, :]).ravel()
+        values = np.linalg.norm(np.asarray(tau.map(t.size)(t[None, :], masses)), axis=0)
+        return float(np.sum(values.reshape(panels, -1) * weights[None, :] * half[:, None]))
+
+    previous = estimate(64)
+    for k in range(7, 17):
+        value = estimate(2**k)
+        if not np.isfinite(value):
+            raise SimError(f"torque floor of {ref.trajectory.name!r}: non-finite value")
+        if abs(value - previous) <= rel_tol * abs(value):
+            return value
+        previous = value
+    raise SimError(f"torque floor of {ref.trajectory.name!r}: Gauss-Legendre did not converge to {rel_tol:g} "
+                   f"(last two estimates {previous!r}, {value!r})")
 
 
 def in_certified_box(spec: Spec, mass_scale: float) -> bool:

@@ -121,10 +121,13 @@ def reference(traj: Trajectory, arm: Arm) -> Reference:
     if math.sqrt(1 - c_start**2) < SINGULARITY_MARGIN:
         raise SimError(f"{where}: start = [{x0}, {y0}] is at the elbow singularity (sin q2 ≈ 0)")
 
-    min_sin = _min_sin_q2(traj, lengths)
+    min_sin, t_min = _min_sin_q2(traj, lengths)
+    if min_sin < 0:
+        raise SimError(f"{where}: the reference leaves the workspace near t = {t_min:.6g} s "
+                       f"(|cos q2| = {1 - min_sin:.6g} > 1)")
     if min_sin < SINGULARITY_MARGIN:
-        raise SimError(f"{where}: the reference leaves the workspace or crosses the elbow singularity "
-                       f"(min sin q2 = {min_sin:.3g} < {SINGULARITY_MARGIN:g} at t = {_argmin_t(traj, lengths):.6g} s)")
+        raise SimError(f"{where}: the reference crosses the elbow singularity near t = {t_min:.6g} s "
+                       f"(sin q2 = {min_sin:.3g} < {SINGULARITY_MARGIN:g})")
 
     tt = np.linspace(0.0, traj.tf, _SCAN_POINTS)
     r_scan = np.asarray(fun.map(tt.size)(tt[None, :])[1]).T
@@ -146,15 +149,9 @@ def _sin_q2_abs(traj: Trajectory, lengths, t: float) -> float:
     return float(math.sqrt(1 - c * c)) if abs(c) <= 1 else float(1 - abs(c))
 
 
-def _argmin_t(traj: Trajectory, lengths) -> float:
-    tt = np.linspace(0.0, traj.tf, _SCAN_POINTS)
-    x, y = world_path(traj, tt)
-    c = np.abs(_cos_elbow(lengths, x, y))
-    return float(tt[int(np.argmax(c))])
-
-
-def _min_sin_q2(traj: Trajectory, lengths) -> float:
-    """Smallest |sin q2| along the path: a dense scan, then a bounded local search around each local minimum.
+def _min_sin_q2(traj: Trajectory, lengths) -> tuple[float, float]:
+    """(smallest |sin q2| along the path, its time): a dense scan, then a bounded local search around each
+    local minimum. Negative values are 1 - |C| where |C| > 1 (outside the workspace).
 
     The path is smooth, so between scan points |C| cannot stray far from its sampled values; the local search
     closes the gap to the true minimum to solver precision. This decides whether a reference is usable, not a
@@ -164,17 +161,20 @@ def _min_sin_q2(traj: Trajectory, lengths) -> float:
     x, y = world_path(traj, tt)
     c = np.abs(_cos_elbow(lengths, x, y))
     if np.any(c >= 1):
-        return float(1 - c.max())
+        k = int(np.argmax(c))
+        return float(1 - c[k]), float(tt[k])
     sin = np.sqrt(1 - c * c)
-    best = float(sin.min())
+    k = int(np.argmin(sin))
+    best, t_best = float(sin[k]), float(tt[k])
     h = tt[1] - tt[0]
     interior = np.flatnonzero((sin[1:-1] <= sin[:-2]) & (sin[1:-1] <= sin[2:])) + 1
     for k in [0, *interior.tolist(), tt.size - 1]:
         lo, hi = max(0.0, tt[k] - h), min(traj.tf, tt[k] + h)
         res = minimize_scalar(lambda s: _sin_q2_abs(traj, lengths, s), bounds=(lo, hi), method="bounded",
                               options={"xatol": 1e-12})
-        best = min(best, float(res.fun))
-    return best
+        if float(res.fun) < best:
+            best, t_best = float(res.fun), float(res.x)
+    return best, t_best
 
 
 def end_effector(lengths, q: np.ndarray) -> np.ndarray:

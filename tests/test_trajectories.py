@@ -70,7 +70,7 @@ def test_circle_refused_exactly_when_it_leaves_the_workspace_or_winds_around_the
     else:
         ref = reference(traj, SPEC.arm)
         r = ref.evaluate(np.linspace(0, 5, 1001))["r"]
-        assert np.abs(np.diff(r, axis=0)).max() < 0.1  # continuous, no 2π jump
+        assert np.abs(np.diff(r, axis=0)).max() < 1.0  # no 2π jump (fast near the base, but continuous)
 
 
 @pytest.mark.parametrize("traj, match", [

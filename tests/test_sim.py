@@ -1,0 +1,186 @@
+"""The closed loop: scipy cross-check, quadratures, torque floor, reachability check, flags, CLI, batch."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from sim_fixture import gains_certificate
+
+from sim import (
+    ClosedLoop,
+    SimError,
+    control_law,
+    prepare,
+    reach_times,
+    reachability,
+    reference,
+    run_sweep,
+    torque_floor,
+)
+from sim.__main__ import main
+from sim.controllers import baseline_gains
+from sim.crosscheck import NumpyLoop, coriolis, joint_reference, mass_matrix
+from sim.metrics import mass_tag
+from sim.sweep import NPZ_ARRAYS
+from verify.gains import gain_law
+from verify.model import ArmModel
+from verify.spec import DEFAULT_TOML, default_spec
+
+
+def _spec(**sim):
+    s = default_spec()
+    return dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, **sim))
+
+
+SPEC = default_spec()
+MODEL = ArmModel(SPEC.arm)
+CERT = gains_certificate(SPEC)
+GAINS = gain_law(SPEC, CERT)
+REFS = {t.name: reference(t, SPEC.arm) for t in SPEC.trajectory}
+BASE = {name: baseline_gains(SPEC, MODEL, ref) for name, ref in REFS.items()}
+MASSES = np.array(SPEC.arm.masses)
+
+
+def _loop(spec, controller, traj="circle", gains=GAINS, **kw):
+    ref = REFS[traj]
+    return ClosedLoop(spec, MODEL, ref, control_law(controller, spec, MODEL, ref, gains, BASE[traj]), **kw)
+
+
+@pytest.mark.parametrize("controller, traj, scale", [
+    ("proposed", "circle", 0.27), ("componentwise", "circle", -0.27), ("vector", "circle", 0.0),
+    ("proposed", "figure8", -0.27)])
+def test_scipy_bdf_with_numpy_rhs_reproduces_the_casadi_states(controller, traj, scale):
+    spec = _spec(rtol=1e-10, atol=1e-10)
+    loop = _loop(spec, controller, traj, horizon=0.3)
+    masses = MASSES * (1 + scale)
+    res = loop.simulate(masses)
+    ref = REFS[traj]
+    sol = NumpyLoop(spec, ref.trajectory, controller, masses, gains=GAINS, baseline=BASE[traj],
+                    q0=ref.q0).solve(loop.tgrid, 1e-10, 1e-10)
+    X = np.hstack([res.arrays["q"], res.arrays["qdot"]])
+    assert np.abs(X - sol.y.T).max() < 1e-6
+
+
+@pytest.mark.parametrize("controller", ["proposed", "componentwise", "vector"])
+def test_quadratures_agree_with_trapezoidal_integration_of_the_outputs(controller):
+    res = _loop(_spec(dt=1e-4), controller, horizon=1.0).simulate(MASSES * 1.27)
+    a = res.arrays
+    ine = np.trapezoid(np.linalg.norm(a["e"], axis=1), a["t"])
+    inu = np.trapezoid(np.linalg.norm(a["u"], axis=1), a["t"])
+    assert abs(ine - res.INE) <= 1e-5 * res.INE
+    assert abs(inu - res.INU) <= 1e-5 * res.INU
+
+
+@pytest.mark.parametrize("traj", ["circle", "figure8"])
+def test_torque_floor_agrees_with_direct_numpy_evaluation(traj):
+    ref = REFS[traj]
+    t = np.linspace(0.0, ref.tf, 200001)
+    r, rd, rdd = joint_reference(ref.trajectory, SPEC.arm.lengths, t)
+    tau = np.array([mass_matrix(SPEC.arm.lengths, r[k, 1], MASSES) @ rdd[k]
+                    + coriolis(SPEC.arm.lengths, r[k, 1], rd[k], MASSES) for k in range(t.size)])
+    direct = np.trapezoid(np.linalg.norm(tau, axis=1), t)
+    assert abs(torque_floor(SPEC, MODEL, ref) - direct) <= 1e-7 * direct
+
+
+def test_reachability_holds_with_the_gains_and_fails_with_planted_small_gains():
+    for scale in SPEC.simulation.mass_scale:
+        res = _loop(SPEC, "proposed").simulate(MASSES * (1 + scale))
+        a = res.arrays
+        check = reachability(a["t"], a["s"], a["sdot"], SPEC.controller.eta, SPEC.controller.delta)
+        assert check["checked"] > 0 and check["count"] == 0
+    small = gain_law(SPEC, gains_certificate(SPEC, inverse_scale=0.02))
+    a = _loop(SPEC, "proposed", gains=small).simulate(MASSES).arrays
+    check = reachability(a["t"], a["s"], a["sdot"], SPEC.controller.eta, SPEC.controller.delta)
+    assert check["count"] > 0
+    assert sum(v["samples"] for v in check["intervals"]) == check["count"]
+    first = check["violations"][0]
+    k = int(np.searchsorted(a["t"], first["t"]))
+    i = first["i"]
+    assert abs(a["s"][k, i]) >= SPEC.controller.delta
+    assert a["s"][k, i] * a["sdot"][k, i] > -SPEC.controller.eta[i] * abs(a["s"][k, i])
+
+
+def test_reachability_and_reach_time_on_planted_arrays():
+    t = np.linspace(0, 1, 11)
+    s = np.column_stack([np.linspace(1, 0, 11), np.full(11, 0.5)])
+    sdot = np.column_stack([np.full(11, -1.0), np.full(11, -1.0)])
+    sdot[3, 0] = 0.5  # s > 0 growing: a violation
+    sdot[7, 1] = -0.001  # |s_i| η = 0.005 > 0.0005: a violation
+    out = reachability(t, s, sdot, (0.01, 0.01), delta=0.05)
+    assert out["count"] == 2
+    assert [(v["i"], v["t"]) for v in out["violations"]] == [(0, t[3]), (1, t[7])]
+    assert reach_times(t, s, 0.05) == [pytest.approx(0.95), None]
+
+
+def test_out_of_box_mass_case_is_flagged():
+    spec = dataclasses.replace(_spec(mass_scale=(0.0, 0.4), controllers=("proposed",)),
+                               trajectory=SPEC.trajectory[:1])
+    sweep = run_sweep(prepare(spec, CERT))
+    assert [m["in_certified_box"] for m in sweep.metrics] == [True, False]
+    assert [m["name"] for m in sweep.metrics] == ["proposed-circle-p0", "proposed-circle-p40"]
+
+
+def test_integrator_failure_says_where_and_why():
+    with pytest.raises(SimError, match=r"integrator failed for proposed-circle .* at t = .*CV_TOO_MUCH_WORK"):
+        _loop(SPEC, "proposed", max_num_steps=20).simulate(MASSES)
+
+
+def test_batch_equals_single_runs():
+    loop = _loop(SPEC, "vector", horizon=1.0)
+    masses = MASSES[None, :] * np.array([[1.0, 1.0], [1.2, 0.8], [0.75, 1.25]])
+    batch = loop.simulate_batch(masses, threads=2)
+    for k in range(3):
+        res = loop.simulate(masses[k])
+        assert batch["INE"][k] == pytest.approx(res.INE, rel=1e-6)
+        assert batch["INU"][k] == pytest.approx(res.INU, rel=1e-6)
+        np.testing.assert_allclose(batch["xf"][k], np.r_[res.arrays["q"][-1], res.arrays["qdot"][-1]],
+                                   rtol=1e-6, atol=1e-8)
+
+
+def test_mass_tags():
+    assert [mass_tag(s) for s in (0.0, 0.27, -0.27, 0.125)] == ["p0", "p27", "m27", "p12d5"]
+
+
+def test_cli_writes_the_contract_layout_deterministically(tmp_path, capsys):
+    spec_file = tmp_path / "spec.toml"
+    spec_file.write_text(DEFAULT_TOML.replace("mass_scale = [0.0, 0.27, -0.27]", "mass_scale = [0.27, 0.5]")
+                         .replace("tf = 5.0", "tf = 1.0"))
+    cert = tmp_path / "cert.json"
+    cert.write_text(json.dumps(CERT))
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"out{k}"
+        assert main([str(spec_file), "--out", str(out), "--cert", str(cert)]) == 0
+        outs.append(out)
+    doc = json.loads((outs[0] / "metrics.json").read_text())
+    assert (outs[0] / "metrics.json").read_text() == (outs[1] / "metrics.json").read_text()
+    assert len(doc["runs"]) == 12 and {r["trajectory"] for r in doc["reference"]} == {"circle", "figure8"}
+    for run in doc["runs"]:
+        assert run["in_certified_box"] == (run["mass_scale"] == 0.27)
+        for key in ("name", "controller", "trajectory", "mass_scale", "INE", "INU", "peak_torque", "reach_time",
+                    "reachability_violations", "violations", "integrator"):
+            assert key in run
+        with np.load(outs[0] / f"{run['name']}.npz") as z:
+            assert set(z.files) == set(NPZ_ARRAYS)
+            assert z["ee"].shape == z["ee_ref"].shape == (z["t"].size, 2)
+    assert "NO" in capsys.readouterr().out  # the out-of-box runs are flagged in the table
+
+
+@pytest.mark.parametrize("text, field", [
+    (DEFAULT_TOML.replace("radius = 0.5", "radius = 1.5"), "trajectory 'circle'"),
+    (DEFAULT_TOML.replace("tf = 5.0", "tf = -1.0", 1), "trajectory[0].tf"),
+    (DEFAULT_TOML.replace("rtol", "rtol") + "dt = 0\n", "simulation.dt"),
+])
+def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, text, field):
+    spec_file = tmp_path / "bad.toml"
+    spec_file.write_text(text)
+    cert = tmp_path / "cert.json"
+    cert.write_text(json.dumps(CERT))
+    out = tmp_path / "out"
+    assert main([str(spec_file), "--out", str(out), "--cert", str(cert)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert field in err and "\n" not in err and "Traceback" not in err
+    assert not out.exists()
