@@ -37,7 +37,7 @@ from .exact import (
 )
 from .schema import schema_errors
 
-__all__ = ["check_certificate", "main"]
+__all__ = ["PointMassArm", "check_certificate", "main"]
 
 FORMULATIONS = ("paper", "separated", "product")
 SOUND_BOUND = {"separated": "abs_delta_G_abs_M_o", "product": "delta_G_M_o"}
@@ -50,7 +50,7 @@ PAPER_TOL = 1e-12
 # --------------------------------------------------------------------------------------------------------------
 # the closed-form point-mass model in ball arithmetic
 # --------------------------------------------------------------------------------------------------------------
-class _Arm:
+class PointMassArm:
     """M(q2; m) of paper eq (4) for point masses, and the box quantities, in arb balls."""
 
     def __init__(self, lengths, masses):
@@ -78,6 +78,7 @@ class _Arm:
 
         M⁻¹ = (Mo + δM(q2))⁻¹ and ΔG = M⁻¹ − Mo⁻¹, so with Mo frozen these are the paper's G + ΔG and ΔG.
         """
+        ctx.prec = PRECISION_BITS
         dm1, dm2, q2 = (arb(float(v)) for v in x)
         M_o = self.M(*self.nominal, q2 if q2_for_M_o is None else arb(q2_for_M_o))
         dM = self.M(dm1, dm2, q2)  # M is linear in the masses: δM = M(q2; δm)
@@ -149,7 +150,7 @@ def _value_check(r: _Report, where: str, upper: float, lower: float, value: arb,
     r.require(arb(lower) <= v, f"{where}: lower {lower!r} is not <= the value at the witness {v.str(20)}")
 
 
-def _check_bounds(doc, arm: _Arm, real_box, r: _Report) -> None:
+def _check_bounds(doc, arm: PointMassArm, real_box, r: _Report) -> None:
     bounds = doc["bounds"]
     for name in MATRIX_BOUNDS:
         b = bounds[name]
@@ -183,7 +184,7 @@ def _check_m(r: _Report, where: str, m: dict, B, tau: float) -> bool | None:
     return None
 
 
-def _paper_B(doc, arm: _Arm, real_box, r: _Report):
+def _paper_B(doc, arm: PointMassArm, real_box, r: _Report):
     """Check the paper_procedure numbers against a rigorous evaluation; return the B they imply (floats)."""
     pp = doc["paper_procedure"]
     w = pp["witness"]
@@ -203,7 +204,7 @@ def _paper_B(doc, arm: _Arm, real_box, r: _Report):
     return B
 
 
-def _check_xi(doc, arm: _Arm, real_box, r: _Report) -> dict[str, bool | None]:
+def _check_xi(doc, arm: PointMassArm, real_box, r: _Report) -> dict[str, bool | None]:
     xi, bounds = doc["xi"], doc["bounds"]
     tau = doc["gains"]["tau"]
     ctl = doc["spec"]["controller"]
@@ -271,8 +272,7 @@ def check_certificate(doc: Any) -> list[str]:
     r = _Report()
     r.require(doc["sha256"] == certificate_hash(doc), "sha256 does not match the content (edited by hand?)")
     r.require(doc["spec_sha256"] == _spec_hash(doc["spec"]), "spec_sha256 does not match the spec")
-    ctx.prec = PRECISION_BITS
-    arm = _Arm(doc["spec"]["arm"]["lengths"], doc["spec"]["arm"]["masses"])
+    arm = PointMassArm(doc["spec"]["arm"]["lengths"], doc["spec"]["arm"]["masses"])
     real_box = _check_box(doc, r)
     _check_bounds(doc, arm, real_box, r)
     holds = _check_xi(doc, arm, real_box, r)

@@ -244,7 +244,7 @@ def _paper_at(spec: Spec, x) -> tuple[np.ndarray, np.ndarray]:
     return dG, np.abs(M_inv)
 
 
-def paper_procedure(spec: Spec, paper_bounds: dict) -> tuple[np.ndarray, dict]:
+def paper_procedure(spec: Spec, paper_bounds: dict, table1: bool = True) -> tuple[np.ndarray, dict]:
     """B of the ``paper`` formulation and the certificate's ``paper_procedure`` section.
 
     Parameters
@@ -257,6 +257,8 @@ def paper_procedure(spec: Spec, paper_bounds: dict) -> tuple[np.ndarray, dict]:
     -------
     B : ndarray (2, 2)
         |ΔG(w)|·|Mo(π/2)|.
+    table1 : bool
+        Also locate Table I's numbers (False: B only, as the uncertainty search needs).
     section : dict
         witness, ΔG(w), |M⁻¹(w)|, and where in the box Table I's printed ΔG and |M⁻¹| are reproduced: the
         corner (δm1 = ±c1M̃1, δm2 = ±c2M̃2, q2 ∈ {lo, π/2, hi}) closest to them, with the largest absolute
@@ -265,6 +267,8 @@ def paper_procedure(spec: Spec, paper_bounds: dict) -> tuple[np.ndarray, dict]:
     w = np.asarray(paper_bounds["delta_G_norm2"].witness, dtype=float)
     dG, M_inv_abs = _paper_at(spec, w)
     B = np.abs(dG) @ np.abs(_M_o(spec, math.pi / 2))
+    if not table1:
+        return B, {}
     d1, d2 = (c * m for c, m in zip(spec.uncertainty.mass, spec.arm.masses, strict=True))
     q_lo, q_hi = spec.uncertainty.q2
     q_mid = [math.pi / 2] if q_lo < math.pi / 2 < q_hi else []
