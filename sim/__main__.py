@@ -85,6 +85,9 @@ def main(argv=None) -> int:
     written = write_outputs(sweep, args.out)
     console = Console() if sys.stdout.isatty() else Console(width=160)
     console.print(_table(sweep))
+    if setup.gains is not None:
+        console.print(f"proposed: gains of formulation {setup.gains.formulation!r}; certificate verdict "
+                      f"{setup.certificate_verdict!r}", markup=False, highlight=False)
     console.print(f"{runs} runs in {elapsed:.2f} s; wrote {len(written)} files to {args.out}")
     return 0
 

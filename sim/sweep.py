@@ -39,8 +39,9 @@ _CERTIFIED_SECTIONS = ("arm", "uncertainty", "controller")
 def check_certificate(spec: Spec, certificate: dict[str, Any]) -> None:
     """Refuse a certificate whose hash does not match its content or that was made for another design.
 
-    The sections that the certificate's numbers depend on (arm, uncertainty, controller) must equal the
-    spec's; trajectories and simulation settings may differ.
+    The sections that the certificate's numbers depend on (arm, uncertainty, controller but for the
+    formulation, which only picks one of the certified gain laws) must equal the spec's; trajectories and
+    simulation settings may differ.
     """
     if not isinstance(certificate, dict):
         raise SimError("certificate: expected a JSON object")
@@ -50,9 +51,13 @@ def check_certificate(spec: Spec, certificate: dict[str, Any]) -> None:
         if certificate_hash(certificate) != certificate["sha256"]:
             raise SimError(f"certificate.sha256 = {certificate['sha256']!r}: does not match the content")
     if "spec" in certificate:
-        mine = spec_to_dict(spec)
+        mine, theirs = spec_to_dict(spec), dict(certificate["spec"])
+        # the formulation only selects which of the certified gain laws the simulation uses
+        mine["controller"].pop("formulation", None)
+        if isinstance(theirs.get("controller"), dict):
+            theirs["controller"] = {k: v for k, v in theirs["controller"].items() if k != "formulation"}
         for key in _CERTIFIED_SECTIONS:
-            if certificate["spec"].get(key) != mine[key]:
+            if theirs.get(key) != mine[key]:
                 raise SimError(f"certificate.spec.{key} = {json.dumps(certificate['spec'].get(key))}: "
                                f"the certificate was made for another design (spec has {json.dumps(mine[key])})")
 
@@ -67,6 +72,7 @@ class Setup:
     gains: GainLaw | None
     baselines: dict[str, dict[str, Any]]
     certificate_sha256: str | None = None
+    certificate_verdict: str | None = None
 
 
 def prepare(spec: Spec, certificate: dict[str, Any] | None) -> Setup:
@@ -85,8 +91,8 @@ def prepare(spec: Spec, certificate: dict[str, Any] | None) -> Setup:
     baselines = {}
     if {"componentwise", "vector"} & set(spec.simulation.controllers):
         baselines = {name: baseline_gains(spec, model, ref) for name, ref in refs.items()}
-    sha = certificate.get("sha256") if isinstance(certificate, dict) else None
-    return Setup(spec, model, refs, gains, baselines, sha)
+    cert = certificate if isinstance(certificate, dict) else {}
+    return Setup(spec, model, refs, gains, baselines, cert.get("sha256"), cert.get("verdict"))
 
 
 @dataclass
@@ -102,6 +108,8 @@ class Sweep:
         """The metrics.json document."""
         st = self.setup
         return {"spec_sha256": spec_sha256(st.spec), "certificate_sha256": st.certificate_sha256,
+                "certificate_verdict": st.certificate_verdict,
+                "formulation": st.gains.formulation if st.gains is not None else None,
                 "runs": self.metrics, "reference": self.reference,
                 "baseline_gains": st.baselines}
 

@@ -184,3 +184,18 @@ def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, text, f
     err = capsys.readouterr().err.strip()
     assert field in err and "\n" not in err and "Traceback" not in err
     assert not out.exists()
+
+
+def test_certificate_for_another_design_or_tampered_is_refused():
+    from verify.certificate import seal
+    from verify.spec import spec_to_dict
+
+    other = spec_to_dict(SPEC)
+    other["arm"]["masses"] = [10.0, 2.0]
+    with pytest.raises(SimError, match=r"certificate.spec.arm = .*another design"):
+        prepare(SPEC, {**CERT, "spec": other})
+    sealed = seal({**CERT, "spec": spec_to_dict(SPEC)})
+    assert prepare(SPEC, sealed).certificate_sha256 == sealed["sha256"]
+    sealed["gains"] = {**sealed["gains"], "c2": 0.27000001}
+    with pytest.raises(SimError, match="sha256"):
+        prepare(SPEC, sealed)
