@@ -15,6 +15,7 @@ from pathlib import Path
 
 from rich.console import Console
 
+from reports.content import has_gains
 from reports.data import ReportInputError, load_certificate_file, load_sim
 from verify.spec import SpecError, load_spec, spec_sha256
 
@@ -80,7 +81,9 @@ def main(argv: list[str] | None = None) -> int:
             except ReportInputError as exc:
                 print(f"error: {exc}", file=sys.stderr)
                 return 2
-    if sim is None:
+    if sim is None and not has_gains(cert):
+        err.print(f"simulation skipped: no feasible gains ({cert['verdict']})")
+    elif sim is None:
         code = _simulate(spec, cert, out / "sim", err)
         if code:
             return code

@@ -205,11 +205,14 @@ def _uncertainty_rows(cert: dict[str, Any]) -> list[Row]:
         return [["27 % claim", "feasible gains up to 27 % in both link masses",
                  "the certificate was made without the maximal-uncertainty search", flag("not checked", None)]]
     for f, mu in cert["max_uncertainty"].items():
-        holds = mu["incremental"] >= PAPER_UNCERTAINTY
-        rows.append([f"27 % claim ({f})", "feasible gains up to 27 % in both link masses",
-                     f"uniform max {pct(mu['uniform'])} (with τ: {pct(mu['uniform_tau'])}); incremental "
-                     f"procedure {pct(mu['incremental'])}",
-                     flag(("holds" if holds else "does not hold") + " for the incremental procedure", holds)])
+        certified = mu["uniform"] >= PAPER_UNCERTAINTY
+        rows.append([f"27 % claim ({f}): certified", "feasible gains up to 27 % in both link masses",
+                     f"largest certified uniform c = {pct(mu['uniform'])} (with τ: {pct(mu['uniform_tau'])})",
+                     flag("holds" if certified else "does not hold", certified)])
+        procedure = abs(mu["incremental"] - PAPER_UNCERTAINTY) < 0.005
+        rows.append([f"27 % claim ({f}): the paper's procedure", "the three-step procedure gives 27 %",
+                     f"the incremental procedure stops at {pct(mu['incremental'])}",
+                     flag("reproduced" if procedure else "not reproduced", procedure)])
     return rows
 
 

@@ -13,7 +13,7 @@ from reports.data import SimData
 from reports.fmt import angle, flag, mat, num, para, pct, sci, table, vec
 from verify.certificate import certificate_hash
 
-__all__ = ["VERDICT_LABEL", "FIGURE_CAPTIONS", "build_content", "number_blocks", "mass_label"]
+__all__ = ["VERDICT_LABEL", "FIGURE_CAPTIONS", "build_content", "has_gains", "number_blocks", "mass_label"]
 
 VERDICT_LABEL = {"certified": "Certified", "not_certified": "Not certified", "undecided": "Undecided"}
 _ENTRIES = ((0, 0), (0, 1), (1, 0), (1, 1))
@@ -189,8 +189,17 @@ def _tag(t: Any) -> str:
     return "never" if t is None else num(t, 3)
 
 
-def _simulation(sim: SimData | None, trajectories: list[str]) -> list[dict[str, Any]]:
+def has_gains(cert: dict[str, Any]) -> bool:
+    """Whether the proposed controller can run: the gains of the default formulation are feasible."""
+    g = cert["gains"]
+    return bool(g["formulations"][g["default_formulation"]]["feasible"])
+
+
+def _simulation(cert: dict[str, Any], sim: SimData | None, trajectories: list[str]) -> list[dict[str, Any]]:
     if sim is None:
+        if not has_gains(cert):
+            return [para(f"No simulation: the gains of the {cert['gains']['default_formulation']} formulation are "
+                         "infeasible for this box, so the proposed controller cannot be run.")]
         return [para("No simulation was given.")]
     rows = []
     order = {"proposed": 0, "componentwise": 1, "vector": 2}
@@ -260,12 +269,12 @@ def build_content(cert: dict[str, Any], sim: SimData | None, command: str, versi
         ("design", "The design", _design(cert)),
         ("bounds", "Bounds", _bounds(cert)),
         ("uncertainty", "Maximal uncertainty", _uncertainty(cert)),
-        ("simulation", "Simulation", _simulation(sim, trajectories)),
+        ("simulation", "Simulation", _simulation(cert, sim, trajectories)),
         ("paper", "The paper and this analysis", [
             para("Each statement of the paper that this analysis checked, with what was found; every finding is "
                  "computed from the model, the certificate and the simulation of this report."),
             table("tab-claims", "The paper's claims and equations, checked",
-                  ["Item", "The paper", "This analysis", "Finding"], claims)]),
+                  ["Item", "The paper", "This analysis", "Finding"], claims, widths=[3, 4, 7, 4])]),
         ("provenance", "Provenance", _provenance(cert, sim, command, versions)),
     ]
     return {

@@ -65,9 +65,11 @@ def flag(text: str, ok: bool | None) -> dict[str, str]:
     return {"s": text, "c": "ok" if ok is True else "bad" if ok is False else "undecided"}
 
 
-def table(tid: str, caption: str, header: list[str], rows: list[list[Any]], note: str = "") -> dict[str, Any]:
-    """A numbered table block."""
-    return {"kind": "table", "id": tid, "caption": caption, "header": header, "rows": rows, "note": note}
+def table(tid: str, caption: str, header: list[str], rows: list[list[Any]], note: str = "",
+          widths: list[int] | None = None) -> dict[str, Any]:
+    """A numbered table block; ``widths`` are relative column widths for text-heavy tables (default: auto)."""
+    return {"kind": "table", "id": tid, "caption": caption, "header": header, "rows": rows, "note": note,
+            "widths": widths}
 
 
 def para(text: str) -> dict[str, str]:

@@ -34,7 +34,8 @@
   let n = b.header.len()
   figure(kind: table, caption: b.caption, {
     set text(size: if n > 8 { 6.6pt } else if n > 5 { 7.6pt } else { 8.5pt })
-    table(columns: n, align: left + top,
+    let cols = if b.widths == none { n } else { b.widths.map(w => w * 1fr) }
+    table(columns: cols, align: left + top,
       table.header(..b.header.map(h => strong(h))),
       ..b.rows.flatten().map(cell))
     if b.note != "" { align(left, text(size: 7.5pt, fill: luma(80), b.note)) }
