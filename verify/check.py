@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import sys
 from fractions import Fraction
 from typing import Any
@@ -94,8 +95,16 @@ class PointMassArm:
             "delta_G_M_o": self.mul(dG, M_o),
             "abs_delta_G_abs_M_o": self.mul(absm(dG), absm(M_o)),
             # ‖ΔG‖₂ of the symmetric ΔG: |mean of the eigenvalues| + their half-spread
-            "delta_G_norm2": abs(mean) + (half * half + dG[0][1] * dG[0][1]).sqrt(),
+            "delta_G_norm2": abs(mean) + _sqrt_nonneg(half * half + dG[0][1] * dG[0][1]),
         }
+
+
+def _sqrt_nonneg(v: arb) -> arb:
+    """√v for a ball around a real known to be ≥ 0 (arb gives NaN when the ball reaches below 0)."""
+    if v > 0:
+        return v.sqrt()
+    top = math.nextafter(float(v.upper().sqrt().upper()) if v.upper() > 0 else 0.0, math.inf)
+    return arb(0, top)  # [-top, top] ⊇ [0, √v]
 
 
 # --------------------------------------------------------------------------------------------------------------
