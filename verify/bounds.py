@@ -272,14 +272,19 @@ def _enclose(group: _Group, k: np.ndarray, lo: np.ndarray, hi: np.ndarray):
     flo, fhi = _interval(F, np.hstack([lo, mid]), np.hstack([hi, mid]))
     natural = fhi[k, cols]
     mlo, mhi = flo[:, n:], fhi[:, n:]
-    # Mean-value form over the reduced box (J over the larger box encloses J over the smaller one).
-    dx_lo, dx_hi = lo - mid, hi - mid
+    # Mean-value form over the reduced box (J over the larger box encloses J over the smaller one):
+    # f(x) ≤ f(m) + Σ_i max(J_i·(x_i - m_i)); every float operation is rounded upwards (nextafter after it).
+    def up(v):
+        return np.nextafter(v, np.inf)
+
+    dx_lo, dx_hi = np.nextafter(lo - mid, -np.inf), up(hi - mid)
     with np.errstate(invalid="ignore"):  # inf·0 on a degenerate dimension: NaN, then taken as +inf
-        terms = np.maximum.reduce([jlo * dx_lo, jlo * dx_hi, jhi * dx_lo, jhi * dx_hi])
+        terms = np.maximum.reduce([up(jlo * dx_lo), up(jlo * dx_hi), up(jhi * dx_lo), up(jhi * dx_hi)])
         smear = np.maximum(np.abs(jlo), np.abs(jhi)) * (hi - lo)
     terms = np.where(np.isnan(terms), np.inf, terms)
-    mean_value = mhi[k, cols] + np.sum(terms, axis=0)
-    mean_value = np.nextafter(np.nextafter(mean_value, np.inf), np.inf)  # covers the float sum of 4 terms
+    mean_value = mhi[k, cols]
+    for i in range(3):
+        mean_value = up(mean_value + terms[i])
     ub = np.minimum(natural, mean_value)
     smear = np.where(np.isfinite(smear), smear, (hi - lo) * 1e300)
     return ub, lo, hi, mid, mlo[k, cols], smear
