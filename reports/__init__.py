@@ -6,7 +6,6 @@ Public API: :func:`render_report` (certificate + simulation -> HTML text and PDF
 
 from __future__ import annotations
 
-import os
 import platform
 from importlib import metadata
 from pathlib import Path
@@ -46,11 +45,5 @@ def write_report(out: str | Path, html: str, pdf: bytes) -> tuple[Path, Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_atomic(out / "report.html", html)
-    tmp = out / ".report.pdf.tmp"
-    tmp.write_bytes(pdf)
-    tmp.replace(out / "report.pdf")
-    # write_atomic's temporary file is private (0600); a report is meant to be read, so follow the umask.
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(out / "report.html", 0o666 & ~umask)
+    write_atomic(out / "report.pdf", pdf)
     return out / "report.html", out / "report.pdf"
