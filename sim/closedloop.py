@@ -91,9 +91,13 @@ class ClosedLoop:
         out = loop(rs, rds, rdds)
         names = ["e", "s", "sdot", "u", "K"]
         ee = ca.vertcat(*forward_kinematics(model.lengths, q))
-        self.outputs = ca.Function("outputs", [x, m, rs, rds, rdds], ca.cse([out[k] for k in names] + [ee]),
-                                   ["x", "m", "r", "rd", "rdd"], [*names, "ee"])
+        # one stacked output: a single DM -> numpy conversion per run instead of one per array
+        self._output_names = (*names, "ee")
+        self.outputs = ca.Function("outputs", [x, m, rs, rds, rdds],
+                                   [ca.cse(ca.vertcat(*[out[k] for k in names], ee))],
+                                   ["x", "m", "r", "rd", "rdd"], ["y"])
         self._reference = ref.evaluate(self.tgrid)
+        self._outputs_on_grid = self.outputs.map(self.tgrid.size)
         self.rhs = ca.Function("rhs", [t, x, m], [dae["ode"]], ["t", "x", "m"], ["xdot"])
         self.x0 = np.concatenate([ref.q0, np.zeros(2)])  # at rest at the IK of the start point
 
@@ -119,16 +123,16 @@ class ClosedLoop:
         masses = np.asarray(masses, dtype=float).reshape(2)
         where = f"{self.name} with masses {masses.tolist()}"
         res = self._call(self.integrator, masses, where)
-        X = np.asarray(res["xf"])
-        Q = np.asarray(res["qf"])
+        X = res["xf"].full()
+        Q = res["qf"].full()
         stats = self.integrator.stats()
-        n = self.tgrid.size
         refs = self._reference
-        outs = self.outputs.map(n)(X, masses, refs["r"].T, refs["rdot"].T, refs["rddot"].T)
+        outs = self._outputs_on_grid(X, masses, refs["r"].T, refs["rdot"].T, refs["rddot"].T)
         arrays = {"t": self.tgrid.copy(), "q": X[:2].T.copy(), "qdot": X[2:].T.copy(),
                   "r": refs["r"].copy(), "rdot": refs["rdot"].copy(), "rddot": refs["rddot"].copy(),
                   "ee_ref": refs["p"].copy()}
-        arrays.update({k: np.asarray(v).T.copy() for k, v in zip(self.outputs.name_out(), outs, strict=True)})
+        Y = outs.full().T
+        arrays.update({k: Y[:, 2 * j:2 * j + 2].copy() for j, k in enumerate(self._output_names)})
         return RunResult(self.law.name, self.ref.trajectory.name, masses, arrays,
                          INE=float(Q[0, -1]), INU=float(Q[1, -1]),
                          stats={k: int(stats[k]) for k in _STATS if k in stats})
