@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from verify.certificate import write_atomic
 from verify.gains import GainError, GainLaw, gain_law
 from verify.model import ArmModel
 from verify.spec import Spec, spec_sha256, spec_to_dict
@@ -143,19 +142,6 @@ def simulate_batch(setup: Setup, controller: str, trajectory: str, masses, threa
     return ClosedLoop(setup.spec, setup.model, ref, law).simulate_batch(masses, threads)
 
 
-def _replace_into(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_outputs(sweep: Sweep, out: str | Path) -> list[Path]:
     """Write every run's npz, then metrics.json, each atomically; return the paths written."""
     out = Path(out)
@@ -165,11 +151,11 @@ def write_outputs(sweep: Sweep, out: str | Path) -> list[Path]:
         buf = io.BytesIO()
         np.savez(buf, **{k: result.arrays[k] for k in NPZ_ARRAYS})
         path = out / f"{entry['name']}.npz"
-        _replace_into(path, buf.getvalue())
+        write_atomic(path, buf.getvalue())
         written.append(path)
     text = json.dumps(sweep.document(), indent=1, sort_keys=True, ensure_ascii=False, allow_nan=False) + "\n"
     path = out / "metrics.json"
-    _replace_into(path, text.encode("utf-8"))
+    write_atomic(path, text)
     written.append(path)
     return written
 
