@@ -101,3 +101,16 @@ def test_grid_is_below_sound_bounds():
         assert np.allclose(B, upper, rtol=1e-3, atol=1e-12)
     _, pts = maxunc.grid_B(spec, (0.27, 0.27), "paper")
     assert pts[0, 0].tolist() == pytest.approx([-2.7, -0.27, math.pi])
+
+
+def test_certificate_with_maxima_follows_the_schema(result):
+    from certdoc import document
+
+    from verify.check import check_certificate
+    from verify.schema import schema_errors
+
+    doc = document(extra={"max_uncertainty": result})
+    assert schema_errors(doc) == []
+    assert check_certificate(doc) == []
+    broken = dict(doc, max_uncertainty={"paper": {"uniform": "0.27"}})
+    assert schema_errors(broken)
