@@ -109,7 +109,7 @@ def test_certificate_with_maxima_follows_the_schema(result):
     from verify.check import check_certificate
     from verify.schema import schema_errors
 
-    doc = document(extra={"max_uncertainty": result})
+    doc = document(max_uncertainty=result)
     assert schema_errors(doc) == []
     assert check_certificate(doc) == []
     broken = dict(doc, max_uncertainty={"paper": {"uniform": "0.27"}})
