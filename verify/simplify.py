@@ -130,7 +130,11 @@ def simplify_entry(expr: ca.SX, x: ca.SX) -> sp.Expr:
     reduced = _FIELD(num) / _FIELD(den)
     dm1, dm2, _, c, s = SYMBOLS
     names = dict(zip(_FIELD.symbols, (dm1, dm2, s, c), strict=True))
-    return reduced.as_expr().xreplace(names)
+    # Factored numerator and denominator: a factor such as (M̃2 + δm2) keeps its sign visible to interval
+    # arithmetic, where the expanded polynomial would cancel large terms against each other.
+    num_expr = sp.factor(reduced.numer.as_expr().xreplace(names))
+    den_expr = sp.factor(reduced.denom.as_expr().xreplace(names))
+    return num_expr / den_expr
 
 
 def _exact_const(value: Fraction) -> ca.SX:
