@@ -125,3 +125,12 @@ def test_box_is_outward_rounded():
     real = Fraction(0.27) * Fraction(10.0)
     assert Fraction(float(box.hi[0])) >= real >= Fraction(float(box.inner_hi[0]))
     assert Fraction(float(-box.lo[0])) >= real
+
+
+def test_budget_exhausted_reports_the_gap_reached():
+    s = default_spec()
+    tight = dataclasses.replace(s, bounds=dataclasses.replace(s.bounds, max_boxes=3, rel_tol=1e-12))
+    b = compute_bounds(tight, ["delta_G"])["delta_G"]
+    assert "budget" in set(b.status.ravel())
+    assert np.all(b.gap >= 0) and np.all(np.isfinite(b.upper))
+    assert np.all(b.upper >= compute_bounds(s, ["delta_G"])["delta_G"].lower)

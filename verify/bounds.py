@@ -39,6 +39,7 @@ from .spec import Arm, Spec
 
 __all__ = [
     "BOUND_NAMES",
+    "BoundsError",
     "Box",
     "ScalarBound",
     "MatrixBound",
@@ -50,6 +51,10 @@ __all__ = [
 BOUND_NAMES = ("delta_G", "M_inv", "delta_G_M_o", "abs_delta_G_abs_M_o", "delta_G_norm2")
 _ENTRIES = ((0, 0), (0, 1), (1, 0), (1, 1))
 _IA = NumpyIntervals()
+
+
+class BoundsError(ArithmeticError):
+    """No finite sound bound could be found within the budget: the verdict is *undecided*."""
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -433,8 +438,8 @@ def _bound_group(group: _Group, key: tuple, box: Box, rel_tol: float, abs_tol: f
             e = ent[item[2]]
             if -item[0] <= thr[e]:
                 pruned_ub[e] = max(pruned_ub[e], -item[0])
-            elif processed[e] >= max_boxes:
-                keep.append(item)
+            elif processed[e] >= max_boxes and (np.isfinite(item[0]) or processed[e] >= 10 * max_boxes):
+                keep.append(item)  # over budget; a box with no finite bound yet gets ten times the budget
             else:
                 take.append(item)
         if not take:
@@ -468,6 +473,9 @@ def _bound_group(group: _Group, key: tuple, box: Box, rel_tol: float, abs_tol: f
         e = ent[item[2]]
         live_ub[e] = max(live_ub[e], -item[0])
         status[e] = "budget"
+    if not np.all(np.isfinite(np.maximum(pruned_ub, live_ub)[~zero])):
+        raise BoundsError(f"{group.name}: no finite upper bound within {10 * max_boxes} boxes "
+                          "(raise bounds.max_boxes, or narrow the box)")
     results = []
     for e in range(n_ent):
         if zero[e]:

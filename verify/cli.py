@@ -102,15 +102,20 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: --out {out}: exists and is not a directory", file=sys.stderr)
         return 2
 
+    from .bounds import BoundsError
     from .pipeline import certify  # heavy imports after the input is known to be good
 
     show = not args.quiet and err.is_terminal
-    if show:
-        with err.status("certifying") as status:
-            doc = certify(spec, with_max_uncertainty=not args.no_max_uncertainty,
-                          progress=lambda msg: status.update(msg))
-    else:
-        doc = certify(spec, with_max_uncertainty=not args.no_max_uncertainty)
+    try:
+        if show:
+            with err.status("certifying") as status:
+                doc = certify(spec, with_max_uncertainty=not args.no_max_uncertainty,
+                              progress=lambda msg: status.update(msg))
+        else:
+            doc = certify(spec, with_max_uncertainty=not args.no_max_uncertainty)
+    except BoundsError as exc:  # nothing sound to write: say so, write nothing
+        print(f"UNDECIDED: {exc}")
+        return 1
     if out is not None:
         write_certificate(out / "certificate.json", doc)
     if args.check:
