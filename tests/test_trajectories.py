@@ -62,6 +62,10 @@ def test_circle_refused_exactly_when_it_leaves_the_workspace_or_winds_around_the
     # L1 = L2 = 1: the workspace is the open disc of radius 2 minus the base; the points of the circle are at
     # distances |d - R| .. d + R from the base, and it winds around the base when R > d.
     assume(abs(d + R - 2) > 1e-3 and abs(R - d) > 1e-3)
+    # A winding circle is refused because r1 would jump by 2π inside (0, tf). With the centre exactly on the
+    # negative x-axis the start lies on atan2's branch cut in the centre-turned frame, the jump falls on t = 0
+    # and t = tf, and r1 is continuous (it gains 2π): accepted, rightly. Keep away from that measure-zero case.
+    assume(abs(abs(angle) - math.pi) > 1e-6)
     traj = _circle((d * math.cos(angle), d * math.sin(angle)), R)
     bad = d + R > 2 or R > d
     if bad:
