@@ -298,13 +298,17 @@ def _enclose(group: _Group, k: np.ndarray, lo: np.ndarray, hi: np.ndarray):
 # --------------------------------------------------------------------------------------------------------------
 # lower bounds: sampling and IPOPT
 # --------------------------------------------------------------------------------------------------------------
+def _corners(box: Box) -> np.ndarray:
+    """The 8 corners of the inner box, as columns (3, 8)."""
+    return np.array(np.meshgrid(*[(box.inner_lo[i], box.inner_hi[i]) for i in range(3)],
+                                indexing="ij")).reshape(3, -1)
+
+
 def _sample_points(box: Box) -> np.ndarray:
     """Corners, centre and a grid of the inner box, as columns (3, n)."""
     axes = [np.linspace(box.inner_lo[i], box.inner_hi[i], n) for i, n in enumerate((5, 5, 9))]
     grid = np.array(np.meshgrid(*axes, indexing="ij")).reshape(3, -1)
-    corners = np.array(np.meshgrid(*[(box.inner_lo[i], box.inner_hi[i]) for i in range(3)],
-                                   indexing="ij")).reshape(3, -1)
-    return np.unique(np.hstack([corners, grid]), axis=1)
+    return np.unique(np.hstack([_corners(box), grid]), axis=1)
 
 
 @functools.lru_cache(maxsize=64)
@@ -362,8 +366,11 @@ def _bound_group(group: _Group, key: tuple, box: Box, rel_tol: float, abs_tol: f
     vals = np.array(group.float_function.map(pts.shape[1])(pts))  # (n_obj, n_pts)
     order = np.argsort(-vals, axis=1)
     n_starts = min(max(starts, 0), pts.shape[1])
-    start_sets = [pts[:, order[:, r]] for r in range(n_starts)]
-    cands = [pts] + _local_maxima(group, key, box, start_sets) if start_sets else [pts]
+    corners = np.unique(_corners(box), axis=1)
+    # Every objective from every corner, then from its own best grid points.
+    start_sets = [np.repeat(corners[:, j:j + 1], n_obj, axis=1) for j in range(corners.shape[1])]
+    start_sets += [pts[:, order[:, r]] for r in range(n_starts)]
+    cands = [pts] + _local_maxima(group, key, box, start_sets)
     best_lb = np.full(n_ent, -np.inf)
     best_x = np.zeros((n_ent, 3))
 
