@@ -2,12 +2,12 @@
 
 The mass matrix derived from the Lagrangian carries cos²+sin² pairs and products that do not cancel in
 CasADi (its ``simplify`` does not cancel rational functions), and interval arithmetic pays for every repeated
-variable. Here an SX expression of x = (δm1, δm2, q2) is replayed in sympy (:func:`verify.graph.walk`, every
-float constant as the exact rational it is), cos q2 and sin q2 become symbols c and s, sin² is reduced by
-s² = 1 - c², and the rational function is cancelled exactly. The result is rebuilt as an SX graph whose
-constants are exact: a rational that is not a float is written as a sum or quotient of floats that interval
-arithmetic then combines with outward rounding. Every step is exact, so the rebuilt graph is the same
-function on the box as the derived one (tests confirm it numerically).
+variable. Here an SX expression of x = (δm1, δm2, q2) is replayed (:func:`verify.graph.walk`) in sympy's field
+of rational functions Q(δm1, δm2, sin q2, cos q2), every float constant as the exact rational it is, so each
+step cancels exactly; numerator and denominator are then reduced modulo sin² + cos² - 1 and factored. The result
+is rebuilt as an SX graph whose constants are exact: a rational that is not a float is written as a sum or
+quotient of floats that interval arithmetic then combines with outward rounding. Every step is exact, so the
+rebuilt graph is the same function on the box as the derived one (tests confirm it numerically).
 """
 
 from __future__ import annotations
@@ -19,53 +19,9 @@ import sympy as sp
 
 from .graph import Program, walk
 
-__all__ = ["SympyArithmetic", "to_sympy", "simplify_entry", "to_casadi", "SYMBOLS"]
+__all__ = ["FieldArithmetic", "simplify_entry", "to_casadi", "SYMBOLS"]
 
 SYMBOLS = sp.symbols("dm1 dm2 q2 c s")
-
-
-class SympyArithmetic:
-    """Exact arithmetic for :func:`verify.graph.walk`: floats become rationals, cos/sin stay symbolic."""
-
-    def const(self, value, like):
-        return sp.Rational(Fraction(value))
-
-    def add(self, a, b):
-        return a + b
-
-    def sub(self, a, b):
-        return a - b
-
-    def mul(self, a, b):
-        return a * b
-
-    def div(self, a, b):
-        return a / b
-
-    def neg(self, a):
-        return -a
-
-    def twice(self, a):
-        return 2 * a
-
-    def sq(self, a):
-        return a * a
-
-    def inv(self, a):
-        return 1 / a
-
-    def cos(self, a):
-        return sp.cos(a)
-
-    def sin(self, a):
-        return sp.sin(a)
-
-
-def to_sympy(expr: ca.SX, x: ca.SX) -> sp.Expr:
-    """The scalar SX ``expr`` of the 3-vector ``x`` as an exact sympy expression in (dm1, dm2, q2)."""
-    dm1, dm2, q2 = SYMBOLS[:3]
-    out = walk(Program(ca.Function("e", [x], [expr])), [[dm1, dm2, q2]], SympyArithmetic())[0][0]
-    return sp.Integer(0) if out is None else sp.sympify(out)
 
 
 _FIELD, _F_DM1, _F_DM2, _F_S, _F_C = sp.field("dm1, dm2, s, c", sp.QQ)  # lex order: s² is the leading term
