@@ -147,7 +147,8 @@ def test_minimal_gains_equals_inverse(B, phi):
     g = xi.minimal_gains(A, phi)
     if exact and np.linalg.cond(A) < 1e6:
         assert g.agree
-        assert np.all(A @ g.K >= np.array(phi) * (1 - 1e-6))
+        # LP feasibility up to the solver's tolerance, measured as a backward error (A may be ill-conditioned)
+        assert np.all(A @ g.K >= np.array(phi) - 1e-6 * (np.abs(A) @ np.abs(g.K)))
     if not exact:
         assert not g.agree
 
@@ -157,3 +158,14 @@ def test_safe_tau_is_below_tanh():
     t = xi.safe_tau(spec)
     assert t < spec.controller.tau
     assert arb(t) < (arb(spec.controller.tanh_slope) * arb(spec.controller.delta)).tanh()
+
+
+def test_certified_needs_gains_for_the_deployed_tanh_law():
+    """c = 0.4993: ξ = I − B is an M-matrix (product: B11 = c/(1 − c) < 1) but τI − B is not (τ ≈ 0.99505 <
+    B11 ≈ 0.9972): no gains exist for the smoothed law, so the verdict is not_certified, refuted exactly."""
+    spec = default_spec().replace_uncertainty(0.4993, 0.4993)
+    doc = document(spec)
+    assert doc["xi"]["product"]["m_matrix"]["holds"] is True
+    assert doc["xi"]["product"]["tau"]["m_matrix"]["holds"] is False
+    assert doc["verdict"] == "not_certified" and "tau I - B" in doc["verdict_reason"]
+    assert doc["gains"]["formulations"]["product"]["feasible"] is False

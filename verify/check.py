@@ -266,11 +266,16 @@ def _check_gains(doc, holds, r: _Report) -> None:
 
 
 def _expected_verdict(doc, holds) -> str:
-    if holds["product"] is True or holds["separated"] is True:
+    # certified: feasible gains for the deployed law, i.e. both I - B and tau I - B are M-matrices
+    if any(holds[f] is True and holds[f + ".tau"] is True for f in ("product", "separated")):
         return "certified"
-    # the attained values of the product bound refute exactly, or nothing is decided
-    attained_is_m, _ = m_matrix_test(shifted_identity_minus(doc["bounds"]["delta_G_M_o"]["lower"]))
-    return "undecided" if attained_is_m else "not_certified"
+    # the attained values of the product bound refute exactly (at tau = 1 or at tau), or nothing is decided
+    lower = doc["bounds"]["delta_G_M_o"]["lower"]
+    for t in (1.0, doc["xi"]["product"]["tau"]["value"]):
+        attained_is_m, _ = m_matrix_test(shifted_identity_minus(lower, t))
+        if not attained_is_m:
+            return "not_certified"
+    return "undecided"
 
 
 def check_certificate(doc: Any) -> list[str]:

@@ -342,18 +342,23 @@ def bound_matrices(spec: Spec, bounds: dict, paper_bounds: dict) -> tuple[dict, 
 
 
 def _verdict(xi: dict, bounds: dict) -> tuple[str, str]:
+    """Certified needs feasible gains for the law as deployed: ξ = I − B *and* τI − B nonsingular M-matrices."""
     for f in ("product", "separated"):
-        if xi[f]["m_matrix"]["holds"] is True:
-            return "certified", f"{f}: xi = I - B is a nonsingular M-matrix ({xi[f]['m_matrix']['reason']})"
-    # Refute with what the box attains: I − lower(product) not an M-matrix means the true sup fails too (the
+        m, m_tau = xi[f]["m_matrix"], xi[f]["tau"]["m_matrix"]
+        if m["holds"] is True and m_tau["holds"] is True:
+            return "certified", (f"{f}: xi = I - B and tau I - B (tau = {xi[f]['tau']['value']!r}) are nonsingular "
+                                 f"M-matrices ({m['reason']})")
+    # Refute with what the box attains: τI − lower(product) not an M-matrix means the true sup fails too (the
     # M-matrix property is monotone), and so does every bound above it, separated included.
     lower = np.asarray(bounds[SOUND_BOUND["product"]].lower, dtype=float)
-    holds, why = m_matrix_test(shifted_identity_minus(lower))
-    if not holds:
-        return "not_certified", ("product: even the attained lower bounds of sup|dG Mo| (values at the "
-                                 f"stored witnesses) give no M-matrix: {why}")
-    return "undecided", ("no sound formulation certifies and the attained values do not refute: "
-                         f"product {xi['product']['m_matrix']['reason']}")
+    for t, label in ((1.0, "xi = I - B"), (xi["product"]["tau"]["value"], "tau I - B")):
+        holds, why = m_matrix_test(shifted_identity_minus(lower, t))
+        if not holds:
+            return "not_certified", (f"product: even the attained lower bounds of sup|dG Mo| (values at the "
+                                     f"stored witnesses) give no M-matrix {label}: {why}")
+    return "undecided", ("no sound formulation certifies both xi and tau I - B and the attained values do not "
+                         f"refute: product {xi['product']['m_matrix']['reason']}; "
+                         f"tau: {xi['product']['tau']['m_matrix']['reason']}")
 
 
 def safe_tau(spec: Spec) -> float:
