@@ -134,3 +134,17 @@ def test_budget_exhausted_reports_the_gap_reached():
     assert "budget" in set(b.status.ravel())
     assert np.all(b.gap >= 0) and np.all(np.isfinite(b.upper))
     assert np.all(b.upper >= compute_bounds(s, ["delta_G"])["delta_G"].lower)
+
+
+def test_constants_stay_exact_for_any_spec():
+    """(ΔG·Mo)12 ≡ 0 in real arithmetic for every arm. With lengths and masses that are not short binary
+    fractions, a graph with rounded folded constants would leave a ~1e-17 residue; the exact one proves zero."""
+    s = default_spec()
+    spec = dataclasses.replace(s, arm=dataclasses.replace(s.arm, lengths=(1.224, 1.89), masses=(7.539, 0.101)))
+    b = compute_bounds(spec, ["delta_G_M_o"])["delta_G_M_o"]
+    assert b.status[0][1] == "zero" and b.upper[0][1] == 0.0 and b.lower[0][1] == 0.0
+    g = _groups((1.224, 1.89), (7.539, 0.101), None)["M_inv"]
+    assert len(g.constants.values) > 0  # rationals that are not binary64 numbers, carried as enclosures
+    lo, hi = g.constants.enclosures()
+    from fractions import Fraction
+    assert all(Fraction(a) <= v <= Fraction(b) for a, b, v in zip(lo, hi, g.constants.values))

@@ -33,9 +33,9 @@ import sympy as sp
 
 from .graph import Program
 from .interval import NumpyIntervals
-from .model import ArmModel, spectral_norm_sym2
-from .simplify import SYMBOLS, simplify_entry, to_casadi
-from .spec import Arm, Spec
+from .model import box_expressions, spectral_norm_sym2
+from .simplify import SYMBOLS, Constants, simplify_entry, to_casadi
+from .spec import Spec
 
 __all__ = [
     "BOUND_NAMES",
@@ -175,6 +175,7 @@ class _Group:
     """One bounded quantity: its objectives (scalars to maximise) and which entry each belongs to.
 
     ``exact`` holds each entry's exact sympy form (the sup is of its absolute value), used for zero proofs.
+    The objectives may use the symbols of ``constants`` (exact rationals that are not binary64 numbers).
     """
 
     name: str
@@ -182,40 +183,61 @@ class _Group:
     objectives: list[ca.SX]
     entry_of: list[int]  # objective -> entry index (0..3, or 0 for the norm)
     exact: list[sp.Expr]
-    signed: ca.SX  # the (signed) matrix or the norm, for float evaluation
+    signed_exact: ca.SX  # the (signed) matrix or the norm, in x and the constants
+    constants: Constants
 
     @property
     def n_entries(self) -> int:
         return len(self.exact)
 
+    def _nearest(self, e: ca.SX) -> ca.SX:
+        return ca.substitute(e, self.constants.vector, ca.DM(self.constants.nearest()))
+
+    @functools.cached_property
+    def signed(self) -> ca.SX:
+        """The signed matrix (or norm) in x alone, constants rounded to nearest: for float evaluation only."""
+        return self._nearest(self.signed_exact)
+
     @functools.cached_property
     def programs(self) -> tuple[Program, Program]:
         f = ca.vertcat(*self.objectives)
-        F = ca.Function(f"{self.name}_f", [self.x], [f])
-        J = ca.Function(f"{self.name}_J", [self.x], [ca.densify(ca.jacobian(f, self.x))])
+        k = self.constants.vector
+        F = ca.Function(f"{self.name}_f", [self.x, k], [f])
+        J = ca.Function(f"{self.name}_J", [self.x, k], [ca.densify(ca.jacobian(f, self.x))])
         return Program(F), Program(J)
 
     @functools.cached_property
+    def constant_intervals(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        lo, hi = self.constants.enclosures()
+        return [(np.array(a), np.array(b)) for a, b in zip(lo, hi)]
+
+    @functools.cached_property
     def float_function(self) -> ca.Function:
-        return ca.Function(f"{self.name}_v", [self.x], [ca.vertcat(*self.objectives)])
+        return ca.Function(f"{self.name}_v", [self.x], [self._nearest(ca.vertcat(*self.objectives))])
 
 
 @functools.lru_cache(maxsize=32)
 def _groups(lengths: tuple, masses: tuple, q2_for_M_o: float | None, exact: bool = True) -> dict[str, _Group]:
-    """The bounded quantities of an arm, on the exactly simplified graph (or the raw derived one)."""
-    model = ArmModel(Arm(lengths=lengths, masses=masses))
-    f = model.box_functions(q2_for_M_o)
+    """The bounded quantities of an arm, on the exactly simplified graph (or the raw derived one).
+
+    The derivation runs with the lengths and nominal masses as symbols (:func:`verify.model.box_expressions`),
+    which the exact simplification then replaces by the rationals the spec's floats are.
+    """
+    p = ca.SX.sym("p", 4)
+    values = (*lengths, *masses)
+    f = box_expressions((p[0], p[1]), (p[2], p[3]), q2_for_M_o)
     x = f["x"]
+    constants = Constants()
     atoms = {}
     for name in ("M_o", "M_inv", "delta_G", "delta_G_M_o"):
-        atoms[name] = [[simplify_entry(f[name][i, j], x) for j in range(2)] for i in range(2)]
+        atoms[name] = [[simplify_entry(f[name][i, j], x, p, values) for j in range(2)] for i in range(2)]
     atoms["abs_delta_G_abs_M_o"] = [
         [sum(sp.Abs(atoms["delta_G"][i][k]) * sp.Abs(atoms["M_o"][k][j]) for k in range(2)) for j in range(2)]
         for i in range(2)
     ]
 
-    def sx(e, raw):
-        return to_casadi(e, x) if exact else raw
+    def sx(e, raw):  # the raw derived graph, with the spec's numbers folded in (tests compare the two)
+        return to_casadi(e, x, constants) if exact else ca.substitute(raw, p, ca.DM(values))
 
     groups = {}
     for name in ("delta_G", "M_inv", "delta_G_M_o", "abs_delta_G_abs_M_o"):
@@ -229,12 +251,13 @@ def _groups(lengths: tuple, masses: tuple, q2_for_M_o: float | None, exact: bool
             if name != "abs_delta_G_abs_M_o":  # that one is ≥ 0: its sup is the sup of |entry|
                 objectives.append(-v)
                 entry_of.append(e)
-        groups[name] = _Group(name, x, objectives, entry_of, exacts, ca.reshape(ca.vertcat(*signed), 2, 2).T)
-    dG = groups["delta_G"].signed
+        groups[name] = _Group(name, x, objectives, entry_of, exacts, ca.reshape(ca.vertcat(*signed), 2, 2).T,
+                              constants)
+    dG = groups["delta_G"].signed_exact
     eig = ca.vertcat(*spectral_norm_sym2(dG))  # ‖ΔG‖₂ = max(λmax, -λmin), each smooth
     norm_exact = sp.Max(*(sp.Abs(a) for row in atoms["delta_G"] for a in row))  # zero iff ΔG is
     groups["delta_G_norm2"] = _Group("delta_G_norm2", x, [eig[0], eig[1]], [0, 0], [norm_exact],
-                                     ca.fmax(eig[0], eig[1]))
+                                     ca.fmax(eig[0], eig[1]), constants)
     return groups
 
 
@@ -252,10 +275,11 @@ def evaluate(spec: Spec, name: str, x, q2_for_M_o: float | None = None):
 # --------------------------------------------------------------------------------------------------------------
 # interval evaluation of a batch of boxes
 # --------------------------------------------------------------------------------------------------------------
-def _interval(program: Program, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _interval(group: _Group, program: Program, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Enclosures of all outputs over boxes: lo, hi of shape (3, n) -> arrays (n_outputs, n)."""
-    out = _IA.walk(program, [list(zip(lo, hi))])[0]
-    return np.array([o[0] for o in out]), np.array([o[1] for o in out])
+    out = _IA.walk(program, [list(zip(lo, hi)), group.constant_intervals])[0]
+    return (np.array([np.broadcast_to(o[0], lo.shape[1:]) for o in out]),
+            np.array([np.broadcast_to(o[1], lo.shape[1:]) for o in out]))
 
 
 def _enclose(group: _Group, k: np.ndarray, lo: np.ndarray, hi: np.ndarray):
@@ -266,7 +290,7 @@ def _enclose(group: _Group, k: np.ndarray, lo: np.ndarray, hi: np.ndarray):
     F, J = group.programs
     n = lo.shape[1]
     cols = np.arange(n)
-    jlo, jhi = _interval(J, lo, hi)  # (3*n_obj, n): CasADi stores the Jacobian column-major
+    jlo, jhi = _interval(group, J, lo, hi)  # (3*n_obj, n): CasADi stores the Jacobian column-major
     jlo = jlo.reshape(3, -1, n)[:, k, cols]  # (3, n): ∂f_k/∂x_i on box b
     jhi = jhi.reshape(3, -1, n)[:, k, cols]
     # Monotone in x_i over the box: the sup lies on the face where f is larger.
@@ -274,7 +298,7 @@ def _enclose(group: _Group, k: np.ndarray, lo: np.ndarray, hi: np.ndarray):
     hi = np.where(jhi <= 0, lo, hi)
     mid = 0.5 * (lo + hi)
     # One walk for the box and its midpoint (a degenerate box).
-    flo, fhi = _interval(F, np.hstack([lo, mid]), np.hstack([hi, mid]))
+    flo, fhi = _interval(group, F, np.hstack([lo, mid]), np.hstack([hi, mid]))
     natural = fhi[k, cols]
     mlo, mhi = flo[:, n:], fhi[:, n:]
     # Mean-value form over the reduced box (J over the larger box encloses J over the smaller one):
@@ -376,7 +400,7 @@ def _bound_group(group: _Group, key: tuple, box: Box, rel_tol: float, abs_tol: f
 
     def offer(points: np.ndarray, objective: np.ndarray | None = None) -> None:
         """Raise lower bounds with rigorous values at points (3, n); objective None: all objectives."""
-        plo, _ = _interval(F, points, points)
+        plo, _ = _interval(group, F, points, points)
         if objective is None:
             for k in range(n_obj):
                 j = int(np.argmax(plo[k]))

@@ -12,12 +12,15 @@ Errata of the paper that this module corrects (tests compare against the printed
 
 from __future__ import annotations
 
+import functools
+
 import casadi as ca
 import numpy as np
 
 from .spec import Arm
 
-__all__ = ["ArmModel", "inv2", "forward_kinematics", "inverse_kinematics", "spectral_norm_sym2"]
+__all__ = ["ArmModel", "lagrangian", "box_expressions", "inv2", "forward_kinematics", "inverse_kinematics",
+           "spectral_norm_sym2"]
 
 
 def inv2(A: ca.SX) -> ca.SX:
@@ -64,6 +67,55 @@ def inverse_kinematics(lengths, x, y, elbow: str = "positive"):
     return q1, q2
 
 
+@functools.cache
+def lagrangian() -> tuple[ca.Function, ca.Function]:
+    """M(q, m, L) and N(q, q̇, m, L) derived from the Lagrangian, with the lengths L as symbols too.
+
+    Deriving with symbolic lengths keeps every constant of the graph exact: CasADi folds constant
+    subexpressions in floating point, so numeric lengths would leave rounded products such as L1·L2 in it.
+    """
+    q, qd, m, L = ca.SX.sym("q", 2), ca.SX.sym("qd", 2), ca.SX.sym("m", 2), ca.SX.sym("L", 2)
+    # Lagrangian of two point masses: T = ½ M1 |v1|² + ½ M2 |v2|², V = 0 (horizontal plane).
+    p1 = ca.vertcat(L[0] * ca.cos(q[0]), L[0] * ca.sin(q[0]))
+    p2 = p1 + ca.vertcat(L[1] * ca.cos(q[0] + q[1]), L[1] * ca.sin(q[0] + q[1]))
+    v1, v2 = ca.jtimes(p1, q, qd), ca.jtimes(p2, q, qd)
+    T = 0.5 * m[0] * ca.dot(v1, v1) + 0.5 * m[1] * ca.dot(v2, v2)
+    dT_dqd = ca.gradient(T, qd)
+    M = ca.simplify(ca.jacobian(dT_dqd, qd))
+    # d/dt ∂T/∂q̇ - ∂T/∂q = M q̈ + N with N = (∂/∂q ∂T/∂q̇) q̇ - ∂T/∂q.
+    N = ca.simplify(ca.mtimes(ca.jacobian(dT_dqd, q), qd) - ca.gradient(T, q))
+    return (ca.Function("M_L", [q, m, L], [M], ["q", "m", "L"], ["M"]),
+            ca.Function("N_L", [q, qd, m, L], [N], ["q", "qd", "m", "L"], ["N"]))
+
+
+def box_expressions(lengths, masses, q2_for_M_o=None) -> dict[str, ca.SX]:
+    """The matrices over the uncertainty box as SX expressions of the symbol ``x = (δm1, δm2, q2)``.
+
+    ``lengths`` and ``masses`` (nominal) may be numbers or SX symbols. Returns a dict with the symbol under
+    ``"x"`` and the 2×2 matrices ``delta_G``, ``M_inv``, ``delta_G_M_o`` (= ΔG·Mo = -M⁻¹δM),
+    ``abs_delta_G_abs_M_o`` (= |ΔG|·|Mo|), ``M_o`` and the pair ``delta_G_eig`` = (λmax, -λmin) of ΔG. With
+    ``q2_for_M_o`` given, Mo (and so G) is frozen at that elbow angle while δM follows q2: the paper's
+    procedure of Section III, step 2.
+    """
+    M_L, _ = lagrangian()
+    L, m_o = ca.vertcat(*lengths), ca.vertcat(*masses)
+    x = ca.SX.sym("x", 3)
+    q = ca.vertcat(0, x[2])
+    q_o = q if q2_for_M_o is None else ca.vertcat(0, q2_for_M_o)
+    M_o = M_L(q_o, m_o, L)
+    M_inv = inv2(M_o + M_L(q, x[:2], L))  # δM(q; δm) = M(q; δm) by linearity in the masses
+    delta_G = M_inv - inv2(M_o)
+    return {
+        "x": x,
+        "M_o": M_o,
+        "M_inv": M_inv,
+        "delta_G": delta_G,
+        "delta_G_M_o": ca.mtimes(delta_G, M_o),
+        "abs_delta_G_abs_M_o": ca.mtimes(ca.fabs(delta_G), ca.fabs(M_o)),
+        "delta_G_eig": ca.vertcat(*spectral_norm_sym2(delta_G)),
+    }
+
+
 class ArmModel:
     """Symbolic model of the arm of a spec.
 
@@ -82,18 +134,10 @@ class ArmModel:
         L1, L2 = self.lengths
         q, qd, m = ca.SX.sym("q", 2), ca.SX.sym("qd", 2), ca.SX.sym("m", 2)
         self._q, self._qd, self._m = q, qd, m
-
-        # Lagrangian of two point masses: T = ½ M1 |v1|² + ½ M2 |v2|², V = 0 (horizontal plane).
-        p1 = ca.vertcat(L1 * ca.cos(q[0]), L1 * ca.sin(q[0]))
-        p2 = p1 + ca.vertcat(L2 * ca.cos(q[0] + q[1]), L2 * ca.sin(q[0] + q[1]))
-        v1, v2 = ca.jtimes(p1, q, qd), ca.jtimes(p2, q, qd)
-        T = 0.5 * m[0] * ca.dot(v1, v1) + 0.5 * m[1] * ca.dot(v2, v2)
-        dT_dqd = ca.gradient(T, qd)
-        M = ca.simplify(ca.jacobian(dT_dqd, qd))
-        # d/dt ∂T/∂q̇ - ∂T/∂q = M q̈ + N with N = (∂/∂q ∂T/∂q̇) q̇ - ∂T/∂q.
-        N = ca.simplify(ca.mtimes(ca.jacobian(dT_dqd, q), qd) - ca.gradient(T, q))
-        self.M = ca.Function("M", [q, m], [M], ["q", "m"], ["M"])
-        self.N = ca.Function("N", [q, qd, m], [N], ["q", "qd", "m"], ["N"])
+        M_L, N_L = lagrangian()
+        L = ca.DM(self.lengths)
+        self.M = ca.Function("M", [q, m], [M_L(q, m, L)], ["q", "m"], ["M"])
+        self.N = ca.Function("N", [q, qd, m], [N_L(q, qd, m, L)], ["q", "qd", "m"], ["N"])
 
         c2, s2 = ca.cos(q[1]), ca.sin(q[1])
         m11 = L1**2 * (m[0] + m[1]) + L2**2 * m[1] + 2 * L1 * L2 * m[1] * c2
@@ -143,26 +187,5 @@ class ArmModel:
 
     # --- worst-case functions of x = (δm1, δm2, q2) ---------------------------------------------------------
     def box_functions(self, q2_for_M_o=None) -> dict[str, ca.SX]:
-        """Symbolic matrices over the uncertainty box, as SX expressions of the symbol ``x = (δm1, δm2, q2)``.
-
-        Returns a dict with the symbol under ``"x"`` and the 2×2 matrices ``delta_G``, ``M_inv``,
-        ``delta_G_M_o`` (= ΔG·Mo = -M⁻¹δM), ``abs_delta_G_abs_M_o`` (= |ΔG|·|Mo|), ``M_o`` and the pair
-        ``delta_G_eig`` = (λmax, -λmin) of ΔG. With ``q2_for_M_o`` given, Mo (and so G) is frozen at that
-        elbow angle while δM follows q2: the paper's procedure of Section III, step 2.
-        """
-        x = ca.SX.sym("x", 3)
-        q = ca.vertcat(0, x[2])
-        q_o = q if q2_for_M_o is None else ca.vertcat(0, q2_for_M_o)
-        M_o = self.M_o(q_o)
-        M_true = M_o + self.delta_M(q, x[:2])
-        M_inv = inv2(M_true)
-        delta_G = M_inv - inv2(M_o)
-        return {
-            "x": x,
-            "M_o": M_o,
-            "M_inv": M_inv,
-            "delta_G": delta_G,
-            "delta_G_M_o": ca.mtimes(delta_G, M_o),
-            "abs_delta_G_abs_M_o": ca.mtimes(ca.fabs(delta_G), ca.fabs(M_o)),
-            "delta_G_eig": ca.vertcat(*spectral_norm_sym2(delta_G)),
-        }
+        """:func:`box_expressions` for this arm's (numeric) lengths and nominal masses."""
+        return box_expressions(self.lengths, self.masses, q2_for_M_o)

@@ -5,13 +5,16 @@ CasADi (its ``simplify`` does not cancel rational functions), and interval arith
 variable. Here an SX expression of x = (δm1, δm2, q2) is replayed (:func:`verify.graph.walk`) in sympy's field
 of rational functions Q(δm1, δm2, sin q2, cos q2), every float constant as the exact rational it is, so each
 step cancels exactly; numerator and denominator are then reduced modulo sin² + cos² - 1 and factored. The result
-is rebuilt as an SX graph whose constants are exact: a rational that is not a float is written as a sum or
-quotient of floats that interval arithmetic then combines with outward rounding. Every step is exact, so the
+is rebuilt as an SX graph whose constants are exact: a rational that is not a binary64 number becomes a symbol
+whose value interval arithmetic receives as an enclosure (CasADi would fold a constant expression in floating
+point, so it cannot be written into the graph). The lengths and nominal masses enter the derived graph as
+symbols for the same reason, and are given their exact values in the field. Every step is exact, so the
 rebuilt graph is the same function on the box as the derived one (tests confirm it numerically).
 """
 
 from __future__ import annotations
 
+import math
 from fractions import Fraction
 
 import casadi as ca
@@ -19,7 +22,7 @@ import sympy as sp
 
 from .graph import Program, walk
 
-__all__ = ["FieldArithmetic", "simplify_entry", "to_casadi", "SYMBOLS"]
+__all__ = ["FieldArithmetic", "Constants", "simplify_entry", "to_casadi", "SYMBOLS"]
 
 SYMBOLS = sp.symbols("dm1 dm2 q2 c s")
 
@@ -73,12 +76,18 @@ class FieldArithmetic:
         return _F_S
 
 
-def simplify_entry(expr: ca.SX, x: ca.SX) -> sp.Expr:
+def simplify_entry(expr: ca.SX, x: ca.SX, params: ca.SX | None = None, values=()) -> sp.Expr:
     """Exact cancelled form of a rational function of (δm1, δm2, cos q2, sin q2), in symbols dm1, dm2, c, s.
 
-    Numerator and denominator are reduced modulo s² + c² - 1 (so s appears at most linearly) and cancelled.
+    ``params`` (SX symbols the expression may use besides ``x``, such as the link lengths) take the exact
+    rational ``values``. Numerator and denominator are reduced modulo s² + c² - 1 (so s appears at most
+    linearly), cancelled and factored.
     """
-    out = walk(Program(ca.Function("e", [x], [expr])), [[_F_DM1, _F_DM2, _Q2]], FieldArithmetic())[0][0]
+    inputs = [x] if params is None else [x, params]
+    args = [[_F_DM1, _F_DM2, _Q2]]
+    if params is not None:
+        args.append([_FIELD(sp.Rational(Fraction(v))) for v in values])
+    out = walk(Program(ca.Function("e", inputs, [expr])), args, FieldArithmetic())[0][0]
     if out is None:
         return sp.Integer(0)
     num = out.numer.rem([_CIRCLE])
@@ -93,18 +102,50 @@ def simplify_entry(expr: ca.SX, x: ca.SX) -> sp.Expr:
     return num_expr / den_expr
 
 
-def _exact_const(value: Fraction) -> ca.SX:
-    """An SX constant expression equal to ``value`` when evaluated exactly (floats only where exact)."""
-    if Fraction(float(value)) == value:
-        return ca.SX(float(value))
-    if value.denominator != 1:
-        return _exact_const(Fraction(value.numerator)) / _exact_const(Fraction(value.denominator))
-    head = Fraction(float(value))  # integer: split into exact floats whose real sum is the integer
-    return ca.SX(float(head)) + _exact_const(value - head)
+class Constants:
+    """The rational constants of rebuilt graphs that are not binary64 numbers, as SX symbols.
+
+    CasADi folds constant subexpressions in floating point, so such a constant cannot be written into the
+    graph exactly; it becomes a symbol here, and interval arithmetic is given an enclosure of its exact value.
+    """
+
+    def __init__(self):
+        self.symbols: list[ca.SX] = []
+        self.values: list[Fraction] = []
+        self._index: dict[Fraction, int] = {}
+
+    def __call__(self, value: Fraction) -> ca.SX:
+        if Fraction(float(value)) == value:
+            return ca.SX(float(value))
+        if value not in self._index:
+            self._index[value] = len(self.values)
+            self.values.append(value)
+            self.symbols.append(ca.SX.sym(f"k{len(self.values) - 1}"))
+        return self.symbols[self._index[value]]
+
+    @property
+    def vector(self) -> ca.SX:
+        return ca.vertcat(*self.symbols) if self.symbols else ca.SX(0, 1)
+
+    def nearest(self) -> list[float]:
+        """The nearest float of each constant (for float evaluation, which proves nothing)."""
+        return [float(v) for v in self.values]
+
+    def enclosures(self) -> tuple[list[float], list[float]]:
+        """Floats (lo, hi) with lo ≤ value ≤ hi for each constant, one ulp apart at most."""
+        lo, hi = [], []
+        for v in self.values:
+            f = float(v)
+            lo.append(f if Fraction(f) <= v else math.nextafter(f, -math.inf))
+            hi.append(f if Fraction(f) >= v else math.nextafter(f, math.inf))
+        return lo, hi
 
 
-def to_casadi(expr: sp.Expr, x: ca.SX) -> ca.SX:
-    """Rebuild a sympy expression in (dm1, dm2, c, s) as SX of ``x``, with c = cos x[2], s = sin x[2]."""
+def to_casadi(expr: sp.Expr, x: ca.SX, constants: Constants) -> ca.SX:
+    """Rebuild a sympy expression in (dm1, dm2, c, s) as SX of ``x``, with c = cos x[2], s = sin x[2].
+
+    Rational constants that are not binary64 numbers become symbols of ``constants``.
+    """
     dm1, dm2, _, c, s = SYMBOLS
     leaves = {dm1: x[0], dm2: x[1], c: ca.cos(x[2]), s: ca.sin(x[2])}
     cache: dict = {}
@@ -115,7 +156,7 @@ def to_casadi(expr: sp.Expr, x: ca.SX) -> ca.SX:
         if e in leaves:
             out = leaves[e]
         elif e.is_Rational:
-            out = _exact_const(Fraction(int(e.p), int(e.q)))
+            out = constants(Fraction(int(e.p), int(e.q)))
         elif e.is_Add:
             out = 0
             for a in e.args:
