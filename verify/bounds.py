@@ -380,7 +380,7 @@ def _proved_zero(exact: sp.Expr, box: Box) -> bool:
 # branch and bound
 # --------------------------------------------------------------------------------------------------------------
 def _bound_group(group: _Group, key: tuple, box: Box, rel_tol: float, abs_tol: float, max_boxes: int,
-                 starts: int) -> list[ScalarBound]:
+                 starts: int, require_finite: bool = True) -> list[ScalarBound]:
     F, _ = group.programs
     n_obj, n_ent = len(group.objectives), group.n_entries
     ent = np.array(group.entry_of)
@@ -504,7 +504,7 @@ def _bound_group(group: _Group, key: tuple, box: Box, rel_tol: float, abs_tol: f
         e = ent[item[2]]
         live_ub[e] = max(live_ub[e], -item[0])
         status[e] = "budget"
-    if not np.all(np.isfinite(np.maximum(pruned_ub, live_ub)[~zero])):
+    if require_finite and not np.all(np.isfinite(np.maximum(pruned_ub, live_ub)[~zero])):
         raise BoundsError(f"{group.name}: no finite upper bound within {10 * max_boxes} boxes "
                           "(raise bounds.max_boxes, or narrow the box)")
     results = []
@@ -526,6 +526,8 @@ def compute_bounds(
     q2_for_M_o: float | None = None,
     rel_tol: float | None = None,
     abs_tol: float | None = None,
+    max_boxes: int | None = None,
+    require_finite: bool = True,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, MatrixBound | ScalarBound]:
     """Bounds of each quantity in ``names`` over the box of ``spec``.
@@ -539,8 +541,12 @@ def compute_bounds(
     q2_for_M_o : float, optional
         Freeze Mo (and G = Mo⁻¹) at this elbow angle while δM follows q2, as the paper's procedure does
         (π/2); by default Mo is taken at the same q2 as δM.
-    rel_tol, abs_tol : float, optional
-        Override the spec's tolerances (e.g. looser while bisecting on the uncertainty).
+    rel_tol, abs_tol, max_boxes : optional
+        Override the spec's tolerances and budget (e.g. looser while bisecting on the uncertainty).
+    require_finite : bool
+        Raise :class:`BoundsError` when some entry has no finite upper bound within ten times the budget
+        (default). With False such an entry is returned with ``upper = inf`` and status ``budget``: for the
+        paper's procedure, which needs the maximiser only.
     progress : callable, optional
         Called with a short message as each quantity starts.
 
@@ -562,7 +568,8 @@ def compute_bounds(
         if progress:
             progress(name)
         key = (tuple(spec.arm.lengths), tuple(spec.arm.masses), q2_for_M_o, name)
-        res = _bound_group(groups[name], key, box, rel, tol_abs, settings.max_boxes, settings.starts)
+        budget = settings.max_boxes if max_boxes is None else max_boxes
+        res = _bound_group(groups[name], key, box, rel, tol_abs, budget, settings.starts, require_finite)
         if name == "delta_G_norm2":
             out[name] = res[0]
         else:

@@ -44,8 +44,11 @@ FORMULATIONS = ("paper", "separated", "product")
 SOUND_BOUND = {"separated": "abs_delta_G_abs_M_o", "product": "delta_G_M_o"}
 MATRIX_BOUNDS = ("delta_G", "M_inv", "delta_G_M_o", "abs_delta_G_abs_M_o")
 PRECISION_BITS = 200
-# paper_procedure holds float evaluations (not bounds): they must match a rigorous evaluation this closely.
-PAPER_TOL = 1e-12
+# paper_procedure holds float evaluations (not bounds) of a matrix that can be nearly singular in a large box:
+# they must match a rigorous evaluation to this relative accuracy; B_paper, recomputed from the stored ΔG, to
+# rounding (relative 1e-12).
+PAPER_REL_TOL = 1e-6
+B_REL_TOL = 1e-12
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -206,7 +209,7 @@ def _paper_B(doc, arm: PointMassArm, real_box, r: _Report):
         for j in range(2):
             for key, value in (("delta_G", mats["delta_G"][i][j]), ("M_inv_abs", abs(mats["M_inv"][i][j]))):
                 stored = pp[key][i][j]
-                r.require(abs(value - stored) < PAPER_TOL,
+                r.require(abs(value - stored) < PAPER_REL_TOL * max(1.0, abs(stored)),
                           f"paper_procedure.{key}[{i}][{j}] = {stored!r}, evaluation gives {value.str(15)}")
             row.append(sum(abs(arb(pp["delta_G"][i][k])) * M_o[k][j] for k in range(2)))
         B.append(row)
@@ -231,7 +234,7 @@ def _check_xi(doc, arm: PointMassArm, real_box, r: _Report) -> dict[str, bool | 
         else:
             for i in range(2):
                 for j in range(2):
-                    r.require(abs(paper_B[i][j] - B[i][j]) < PAPER_TOL,
+                    r.require(abs(paper_B[i][j] - B[i][j]) < B_REL_TOL * max(1.0, abs(B[i][j])),
                               f"{where}.B[{i}][{j}] = {B[i][j]!r} is not |dG(w)| |Mo(pi/2)| = "
                               f"{paper_B[i][j].str(15)}")
         r.require(e["matrix"] == exact_float(shifted_identity_minus(B)), f"{where}.matrix is not I - B")

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bounds import box_of, compute_bounds
+from .bounds import BoundsError, box_of, compute_bounds
 from .check import PointMassArm
 from .exact import m_matrix_test, shifted_identity_minus, symmetric_pd_test
 from .spec import FORMULATIONS, Spec
@@ -134,7 +134,9 @@ class _Oracle:
     def _bounds(self, c, names, rel_tol=None, q2_for_M_o=None):
         self.bb_calls += 1
         tol = {} if rel_tol is None else {"rel_tol": rel_tol, "abs_tol": rel_tol}
-        return compute_bounds(self.spec.replace_uncertainty(*c), names, q2_for_M_o=q2_for_M_o, **tol)
+        # The paper's procedure needs only the maximiser; a sound bound must be finite (else BoundsError).
+        return compute_bounds(self.spec.replace_uncertainty(*c), names, q2_for_M_o=q2_for_M_o,
+                              require_finite=q2_for_M_o is None, **tol)
 
     def _attained(self, f: str, c, points: np.ndarray) -> np.ndarray:
         """Rigorous lower values of B_f(c): entry ij at points[i, j] (in the real box), rounded down."""
@@ -170,7 +172,10 @@ class _Oracle:
         if not holds(self._attained(f, c, points)):
             return False
         for rel_tol in ((self.settings.coarse_rel_tol, None) if clear else (None,)):
-            b = self._bounds(c, [SOUND_BOUND[f]], rel_tol)[SOUND_BOUND[f]]
+            try:
+                b = self._bounds(c, [SOUND_BOUND[f]], rel_tol)[SOUND_BOUND[f]]
+            except BoundsError:
+                return None  # no finite sound bound within the budget: undecided
             self.sound[f].append(((float(c[0]), float(c[1])), np.asarray(b.upper), np.asarray(b.lower)))
             if holds(b.upper):
                 return True

@@ -56,7 +56,10 @@ def certify(
     tol = {"rel_tol": rel_tol, "abs_tol": rel_tol}
     bounds = compute_bounds(spec, BOUND_NAMES, progress=lambda n: say(f"bounds: {n}"), **tol)
     say("paper procedure (Mo at q2 = pi/2)")
-    paper_bounds = compute_bounds(spec, ["delta_G_norm2"], q2_for_M_o=PAPER_Q2_FOR_M_O, **tol)
+    # The paper's step 2 needs the maximiser of ‖ΔG‖₂ only, not a sound bound; with Mo frozen at π/2 the
+    # matrix Mo(π/2) + δM(q2) can be singular in a large box, and then the maximiser is where it nearly is.
+    paper_bounds = compute_bounds(spec, ["delta_G_norm2"], q2_for_M_o=PAPER_Q2_FOR_M_O, require_finite=False,
+                                  **tol)
     say("xi: M-matrix and positive-definiteness certificates")
     mu = None
     if with_max_uncertainty:

@@ -98,7 +98,7 @@ class BoundSettings:
     abs_tol: float = _doc(
         "For entries with sup ≈ 0: stop when upper - lower ≤ abs_tol × largest entry of the matrix.", default=1e-6
     )
-    max_boxes: int = _doc("Budget: boxes processed per bound before the gap reached is reported.", default=200000)
+    max_boxes: int = _doc("Budget: boxes processed per bound before the gap reached is reported.", default=20000)
     starts: int = _doc("IPOPT multi-start: best grid points per objective, besides the 8 box corners.", default=4)
 
 
