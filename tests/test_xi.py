@@ -169,3 +169,13 @@ def test_certified_needs_gains_for_the_deployed_tanh_law():
     assert doc["xi"]["product"]["tau"]["m_matrix"]["holds"] is False
     assert doc["verdict"] == "not_certified" and "tau I - B" in doc["verdict_reason"]
     assert doc["gains"]["formulations"]["product"]["feasible"] is False
+
+
+def test_singular_paper_matrix_does_not_abort_the_certificate():
+    """c = 0.8: with Mo frozen at π/2, Mo(π/2) + δM(q2) is singular in the box, so the paper's ‖ΔG‖₂ has no
+    finite sup; its procedure still reports its maximiser, and product refutes the design exactly."""
+    from verify.check import check_certificate
+
+    doc = document(default_spec().replace_uncertainty(0.8, 0.8))
+    assert doc["verdict"] == "not_certified"
+    assert check_certificate(doc) == []
