@@ -8,7 +8,7 @@ from __future__ import annotations
 import functools
 
 from verify.bounds import compute_bounds
-from verify.pipeline import PAPER_Q2_FOR_M_O, assemble
+from verify.pipeline import assemble, paper_bounds
 from verify.spec import Spec, default_spec
 
 # Looser than the spec's 1e-6: fast enough for tests, and still sound (only the gap widens).
@@ -18,7 +18,7 @@ TEST_REL_TOL = 1e-3
 @functools.cache
 def bounds_of(spec: Spec, rel_tol: float = TEST_REL_TOL):
     bounds = compute_bounds(spec, rel_tol=rel_tol, abs_tol=rel_tol)
-    paper = compute_bounds(spec, ["delta_G_norm2"], q2_for_M_o=PAPER_Q2_FOR_M_O, rel_tol=rel_tol, abs_tol=rel_tol)
+    paper = paper_bounds(spec, rel_tol)
     return bounds, paper
 
 

@@ -10,10 +10,20 @@ from .bounds import BOUND_NAMES, box_of, compute_bounds
 from .certificate import SCHEMA_VERSION, seal, software_versions
 from .spec import Spec, spec_sha256, spec_to_dict
 
-__all__ = ["PAPER_Q2_FOR_M_O", "assemble", "certify"]
+__all__ = ["PAPER_Q2_FOR_M_O", "assemble", "certify", "paper_bounds"]
 
 #: The paper computes Mo (and G = Mo⁻¹) at q2 = π/2 (Section III, step 2).
 PAPER_Q2_FOR_M_O = math.pi / 2
+
+
+def paper_bounds(spec: Spec, rel_tol: float | None = None) -> dict:
+    """The bounds the paper's procedure uses: ‖ΔG‖₂ with Mo frozen at q2 = π/2 (Section III, step 2).
+
+    The procedure needs the maximiser only, not a sound bound; Mo(π/2) + δM(q2) can be singular in a large
+    box, and then the maximiser found is where it nearly is (no BoundsError for an unbounded sup).
+    """
+    return compute_bounds(spec, ["delta_G_norm2"], q2_for_M_o=PAPER_Q2_FOR_M_O, require_finite=False,
+                          rel_tol=rel_tol, abs_tol=rel_tol)
 
 
 def assemble(spec: Spec, bounds: dict, paper_bounds: dict, max_uncertainty: dict | None = None) -> dict:
@@ -56,13 +66,10 @@ def certify(
     tol = {"rel_tol": rel_tol, "abs_tol": rel_tol}
     bounds = compute_bounds(spec, BOUND_NAMES, progress=lambda n: say(f"bounds: {n}"), **tol)
     say("paper procedure (Mo at q2 = pi/2)")
-    # The paper's step 2 needs the maximiser of ‖ΔG‖₂ only, not a sound bound; with Mo frozen at π/2 the
-    # matrix Mo(π/2) + δM(q2) can be singular in a large box, and then the maximiser is where it nearly is.
-    paper_bounds = compute_bounds(spec, ["delta_G_norm2"], q2_for_M_o=PAPER_Q2_FOR_M_O, require_finite=False,
-                                  **tol)
+    paper = paper_bounds(spec, rel_tol)
     say("xi: M-matrix and positive-definiteness certificates")
     mu = None
     if with_max_uncertainty:
         say("maximal allowable uncertainty")
         mu = maxunc.max_uncertainty(spec, progress=progress is not None)
-    return assemble(spec, bounds, paper_bounds, mu)
+    return assemble(spec, bounds, paper, mu)
