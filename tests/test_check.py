@@ -126,3 +126,29 @@ def test_independent_model_matches_casadi(u1, u2, q2):
             assert np.allclose(ours, ref, rtol=1e-9, atol=1e-12), name
         ref = evaluate(spec, "delta_G_norm2", x, q2_for_M_o=frozen)
         assert float(mats["delta_G_norm2"].mid()) == pytest.approx(ref, rel=1e-9, abs=1e-12)
+
+
+def test_forged_low_bounds_resealed_are_refuted_on_the_grid(doc):
+    """A bound edited below the worst case fails even with a fresh hash: the grid of the box exceeds it."""
+    bad = copy.deepcopy(doc)
+    bad["bounds"]["delta_G_M_o"]["upper"] = [[1e-7, 0.0], [1e-6, 1e-6]]
+    failures = check_certificate(seal({k: v for k, v in bad.items() if k != "sha256"}))
+    assert any("delta_G_M_o" in f and "exceeded at x" in f for f in failures)
+
+
+def test_spec_edited_to_a_larger_box_is_refuted(doc):
+    bad = copy.deepcopy(doc)
+    bad["spec"]["uncertainty"]["mass"] = [0.6, 0.6]
+    bad["box"]["delta_m1"], bad["box"]["delta_m2"] = [-6.000000000000001, 6.000000000000001], [-0.6, 0.6]
+    failures = check_certificate(seal({k: v for k, v in bad.items() if k != "sha256"}))
+    assert any("exceeded at x" in f for f in failures)
+
+
+def test_rederive_confirms_an_honest_certificate_and_rejects_a_lowered_bound(doc):
+    from verify.check import rederive
+
+    assert rederive(doc) == []
+    bad = copy.deepcopy(doc)
+    up, lo = bad["bounds"]["M_inv"]["upper"][1][1], bad["bounds"]["M_inv"]["lower"][1][1]
+    bad["bounds"]["M_inv"]["upper"][1][1] = lo + 0.5 * (up - lo) * 1e-3  # still above every attained value
+    assert any("M_inv[1][1]" in f and "not confirmed" in f for f in rederive(bad))

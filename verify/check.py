@@ -11,7 +11,12 @@ Nothing here trusts the code that wrote the certificate, and nothing imports Cas
   exact values, ``holds: true`` comes with x > 0 and ξx ≥ 1 in exact rationals, ``holds: false`` with an exact
   2×2 refutation, and the symmetric-PD answer is the exact one;
 * τ ≤ tanh(slope·δ) rigorously (the gains are sized for at most what the smoothed law delivers);
-* the verdict follows from the above, and the gains section repeats the same matrices.
+* the verdict follows from the above, and the gains section repeats the same matrices;
+* refutation only: on a grid of the real box (corners included) no stored upper bound is provably exceeded.
+
+What this cannot prove from the stored numbers alone is that each upper bound holds at *every* point of the
+box: that is the interval computation. ``--rederive`` recomputes the sound bounds with :mod:`verify.bounds`
+(imports CasADi) and requires every stored upper bound to be at least the recomputed one.
 
 Exit status 0 valid, 1 invalid (one line per failure), 2 unreadable.
 """
@@ -48,6 +53,7 @@ PRECISION_BITS = 200
 # they must match a rigorous evaluation to this relative accuracy; B_paper, recomputed from the stored ΔG, to
 # rounding (relative 1e-12).
 PAPER_REL_TOL = 1e-6
+SPOT_GRID = (5, 5, 17)  # points per axis of the refutation grid (δm1, δm2, q2)
 B_REL_TOL = 1e-12
 
 
@@ -182,6 +188,38 @@ def _check_bounds(doc, arm: PointMassArm, real_box, r: _Report) -> None:
         _value_check(r, where, b["upper"], b["lower"], arm.matrices(b["witness"])["delta_G_norm2"], b["status"])
 
 
+def _inner_floats(lo: Fraction, hi: Fraction, n: int) -> list[float]:
+    """n floats in [lo, hi] (exact rationals), ends rounded inwards."""
+    a, b = float(lo), float(hi)
+    a = a if Fraction(a) >= lo else math.nextafter(a, math.inf)
+    b = b if Fraction(b) <= hi else math.nextafter(b, -math.inf)
+    if n == 1 or a == b:
+        return [a]
+    return sorted({min(max(a + (b - a) * k / (n - 1), a), b) for k in range(n)})
+
+
+def _spot_check(doc, arm: PointMassArm, real_box, r: _Report) -> None:
+    """Refutation only: no stored upper bound may be provably exceeded at points of the real box.
+
+    A grid (corners included) catches a bound edited below the worst case, or a box edited larger than the one
+    bounded; passing it proves nothing about the sup (that is the interval computation, see ``--rederive``).
+    """
+    axes = [_inner_floats(lo, hi, n) for (lo, hi), n in zip(real_box, SPOT_GRID, strict=True)]
+    bounds = doc["bounds"]
+    worst: dict[str, tuple] = {}
+    for x in ((a, b, c) for a in axes[0] for b in axes[1] for c in axes[2]):
+        mats = arm.matrices(x)
+        for name in MATRIX_BOUNDS:
+            for i in range(2):
+                for j in range(2):
+                    if abs(mats[name][i][j]) > arb(bounds[name]["upper"][i][j]):
+                        worst.setdefault(f"{name}[{i}][{j}]", x)
+        if abs(mats["delta_G_norm2"]) > arb(bounds["delta_G_norm2"]["upper"]):
+            worst.setdefault("delta_G_norm2", x)
+    for where, x in worst.items():
+        r.require(False, f"bounds.{where}: the stored upper bound is exceeded at x = {list(x)} in the box")
+
+
 def _check_m(r: _Report, where: str, m: dict, B, tau: float) -> bool | None:
     """Re-check one m_matrix answer exactly; returns the holds value when it stands."""
     A = shifted_identity_minus(B, tau)
@@ -292,6 +330,7 @@ def check_certificate(doc: Any) -> list[str]:
     arm = PointMassArm(doc["spec"]["arm"]["lengths"], doc["spec"]["arm"]["masses"])
     real_box = _check_box(doc, r)
     _check_bounds(doc, arm, real_box, r)
+    _spot_check(doc, arm, real_box, r)
     holds = _check_xi(doc, arm, real_box, r)
     _check_gains(doc, holds, r)
     expected = _expected_verdict(doc, holds)
@@ -308,13 +347,40 @@ def _load(path: str) -> Any:
         return json.load(fh, parse_constant=no_constant)
 
 
+def rederive(doc: Any) -> list[str]:
+    """Recompute the sound bounds of the certificate's spec with :mod:`verify.bounds` (CasADi) and require every
+    stored upper bound to be at least the recomputed one: then the stored bounds hold over the whole box, and
+    with the exact checks above so does the verdict. One line per failure; empty when confirmed."""
+    from .bounds import compute_bounds  # CasADi: only for this optional check
+    from .spec import SpecError, spec_from_dict
+
+    try:
+        spec = spec_from_dict(doc["spec"])
+    except SpecError as exc:
+        return [f"spec: {exc}"]
+    fresh = compute_bounds(spec, list(doc["bounds"]))
+    failures = []
+    for name, b in fresh.items():
+        stored = doc["bounds"][name]["upper"]
+        ours = b.upper.tolist() if hasattr(b.upper, "tolist") else b.upper
+        pairs = ([(stored, ours, "")] if name == "delta_G_norm2" else
+                 [(stored[i][j], ours[i][j], f"[{i}][{j}]") for i in range(2) for j in range(2)])
+        for s_up, f_up, at in pairs:
+            if not s_up >= f_up:
+                failures.append(f"rederive: bounds.{name}{at}: stored upper {s_up!r} is below the recomputed "
+                                f"sound bound {f_up!r}: not confirmed")
+    return failures
+
+
 def main(argv: list[str] | None = None) -> int:
-    """CLI: ``python -m verify.check CERT.json``; exit 0 valid, 1 invalid, 2 unreadable."""
+    """CLI: ``python -m verify.check CERT.json [--rederive]``; exit 0 valid, 1 invalid, 2 unreadable."""
     argv = sys.argv[1:] if argv is None else argv
-    if len(argv) != 1:
-        print("usage: python -m verify.check CERT.json", file=sys.stderr)
+    flags = {a for a in argv if a.startswith("--")}
+    paths = [a for a in argv if not a.startswith("--")]
+    if len(paths) != 1 or flags - {"--rederive"}:
+        print("usage: python -m verify.check CERT.json [--rederive]", file=sys.stderr)
         return 2
-    path = argv[0]
+    path = paths[0]
     try:
         doc = _load(path)
     except (OSError, UnicodeDecodeError, ValueError) as exc:
@@ -325,11 +391,14 @@ def main(argv: list[str] | None = None) -> int:
         failures = check_certificate(doc)
     except (KeyError, TypeError, ValueError, IndexError, ZeroDivisionError, OverflowError) as exc:
         failures = [f"malformed certificate: {type(exc).__name__}: {exc}"]
+    if not failures and "--rederive" in flags:
+        failures = rederive(doc)
     if failures:
         for line in failures:
             print(f"invalid: {line}")
         return 1
-    print(f"valid: {path}: verdict {doc['verdict']}, sha256 {doc['sha256'][:16]}...")
+    how = "; bounds re-derived" if "--rederive" in flags else ""
+    print(f"valid: {path}: verdict {doc['verdict']}, sha256 {doc['sha256'][:16]}...{how}")
     return 0
 
 

@@ -31,6 +31,7 @@ __all__ = [
     "default_spec",
     "load_spec",
     "parse_spec",
+    "spec_from_dict",
     "spec_to_dict",
     "spec_sha256",
     "FORMULATIONS",
@@ -326,6 +327,22 @@ def parse_spec(text: str, source: str = "spec") -> Spec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"{source}: not valid TOML: {str(exc).splitlines()[0]}") from None
+    return spec_from_dict(data)
+
+
+def spec_from_dict(data: dict[str, Any]) -> Spec:
+    """Validate plain data keyed as in TOML (e.g. :func:`spec_to_dict`'s output; None means absent)."""
+
+    def drop_none(obj: Any) -> Any:
+        if isinstance(obj, dict):
+            return {k: drop_none(v) for k, v in obj.items() if v is not None}
+        if isinstance(obj, list):
+            return [drop_none(v) for v in obj]
+        return obj
+
+    data = drop_none(data)
+    if not isinstance(data, dict):
+        raise SpecError(f"spec = {_fmt(data)}: expected a table")
     known = {_TOML_KEY.get(f.name, f.name): f for f in dataclasses.fields(Spec)}
     for key in data:
         if key not in known:
