@@ -315,6 +315,7 @@ def _enclose(group: _Group, k: np.ndarray, lo: np.ndarray, hi: np.ndarray):
     for i in range(3):
         mean_value = up(mean_value + terms[i])
     ub = np.minimum(natural, mean_value)
+    ub = np.where(np.isnan(ub), np.inf, ub)  # an undefined enclosure bounds nothing
     smear = np.where(np.isfinite(smear), smear, (hi - lo) * 1e300)
     return ub, lo, hi, mid, mlo[k, cols], smear
 
@@ -401,6 +402,7 @@ def _bound_group(group: _Group, key: tuple, box: Box, rel_tol: float, abs_tol: f
     def offer(points: np.ndarray, objective: np.ndarray | None = None) -> None:
         """Raise lower bounds with rigorous values at points (3, n); objective None: all objectives."""
         plo, _ = _interval(group, F, points, points)
+        plo = np.where(np.isnan(plo), -np.inf, plo)  # an undefined value attains nothing
         if objective is None:
             for k in range(n_obj):
                 j = int(np.argmax(plo[k]))
