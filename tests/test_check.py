@@ -152,3 +152,11 @@ def test_rederive_confirms_an_honest_certificate_and_rejects_a_lowered_bound(doc
     up, lo = bad["bounds"]["M_inv"]["upper"][1][1], bad["bounds"]["M_inv"]["lower"][1][1]
     bad["bounds"]["M_inv"]["upper"][1][1] = lo + 0.5 * (up - lo) * 1e-3  # still above every attained value
     assert any("M_inv[1][1]" in f and "not confirmed" in f for f in rederive(bad))
+
+
+def test_tau_below_rounding_is_refused(doc):
+    """A smaller τ would make designs look refuted; the checker pins τ to tanh(slope·δ) within rounding."""
+    bad = copy.deepcopy(doc)
+    bad["gains"]["tau"] = 0.9
+    failures = check_certificate(seal({k: v for k, v in bad.items() if k != "sha256"}))
+    assert any("below tanh" in f for f in failures)

@@ -10,7 +10,8 @@ Nothing here trusts the code that wrote the certificate, and nothing imports Cas
 * for each formulation: B is the stored bound it claims to be, ξ = I − B and τI − B are the correctly rounded
   exact values, ``holds: true`` comes with x > 0 and ξx ≥ 1 in exact rationals, ``holds: false`` with an exact
   2×2 refutation, and the symmetric-PD answer is the exact one;
-* τ ≤ tanh(slope·δ) rigorously (the gains are sized for at most what the smoothed law delivers);
+* tanh(slope·δ) − 2⁻⁴⁸ ≤ τ ≤ tanh(slope·δ) rigorously (the gains are sized for at most what the smoothed law
+  delivers, and a smaller τ would refute designs falsely);
 * the verdict follows from the above, and the gains section repeats the same matrices;
 * refutation only: on a grid of the real box (corners included) no stored upper bound is provably exceeded.
 
@@ -259,8 +260,11 @@ def _check_xi(doc, arm: PointMassArm, real_box, r: _Report) -> dict[str, bool | 
     tau = doc["gains"]["tau"]
     ctl = doc["spec"]["controller"]
     delta = ctl["boundary_layer"] if ctl["boundary_layer"] is not None else 3.0 / ctl["tanh_slope"]
-    r.require(arb(tau) <= (arb(ctl["tanh_slope"]) * arb(delta)).tanh(),
-              f"gains.tau = {tau!r} is not <= tanh(slope * boundary_layer)")
+    t = (arb(ctl["tanh_slope"]) * arb(delta)).tanh()
+    r.require(arb(tau) <= t, f"gains.tau = {tau!r} is not <= tanh(slope * boundary_layer)")
+    # ... and no smaller than rounding needs (a few ulp): a smaller tau would refute designs falsely
+    r.require(arb(tau) >= t - arb(2.0**-48), f"gains.tau = {tau!r} is below tanh(slope * boundary_layer) "
+                                             "by more than rounding")
     r.require(doc["gains"]["boundary_layer"] == delta, "gains.boundary_layer is not the spec's boundary layer")
     paper_B = _paper_B(doc, arm, real_box, r)
     holds = {}
@@ -351,14 +355,17 @@ def rederive(doc: Any) -> list[str]:
     """Recompute the sound bounds of the certificate's spec with :mod:`verify.bounds` (CasADi) and require every
     stored upper bound to be at least the recomputed one: then the stored bounds hold over the whole box, and
     with the exact checks above so does the verdict. One line per failure; empty when confirmed."""
-    from .bounds import compute_bounds  # CasADi: only for this optional check
+    from .bounds import BoundsError, compute_bounds  # CasADi: only for this optional check
     from .spec import SpecError, spec_from_dict
 
     try:
         spec = spec_from_dict(doc["spec"])
     except SpecError as exc:
         return [f"spec: {exc}"]
-    fresh = compute_bounds(spec, list(doc["bounds"]))
+    try:
+        fresh = compute_bounds(spec, list(doc["bounds"]))
+    except BoundsError as exc:
+        return [f"rederive: undecided: {exc}"]
     failures = []
     for name, b in fresh.items():
         stored = doc["bounds"][name]["upper"]
