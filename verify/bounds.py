@@ -255,7 +255,7 @@ def _groups(lengths: tuple, masses: tuple, q2_for_M_o: float | None, exact: bool
                               constants)
     dG = groups["delta_G"].signed_exact
     eig = ca.vertcat(*spectral_norm_sym2(dG))  # ‖ΔG‖₂ = max(λmax, -λmin), each smooth
-    norm_exact = sp.Max(*(sp.Abs(a) for row in atoms["delta_G"] for a in row))  # zero iff ΔG is
+    norm_exact = sum(sp.Abs(a) for row in atoms["delta_G"] for a in row)  # zero iff ΔG is (sympy's Max is slow)
     groups["delta_G_norm2"] = _Group("delta_G_norm2", x, [eig[0], eig[1]], [0, 0], [norm_exact],
                                      ca.fmax(eig[0], eig[1]), constants)
     return groups
@@ -391,10 +391,10 @@ def _bound_group(group: _Group, key: tuple, box: Box, rel_tol: float, abs_tol: f
     vals = np.array(group.float_function.map(pts.shape[1])(pts))  # (n_obj, n_pts)
     order = np.argsort(-vals, axis=1)
     n_starts = min(max(starts, 0), pts.shape[1])
-    corners = np.unique(_corners(box), axis=1)
-    # Every objective from every corner, then from its own best grid points.
-    start_sets = [np.repeat(corners[:, j:j + 1], n_obj, axis=1) for j in range(corners.shape[1])]
-    start_sets += [pts[:, order[:, r]] for r in range(n_starts)]
+    # Every objective from its best box corner, then from its own best sample points (corners included).
+    corners = _corners(box)
+    cvals = np.array(group.float_function.map(corners.shape[1])(corners))
+    start_sets = [corners[:, np.argmax(cvals, axis=1)]] + [pts[:, order[:, r]] for r in range(n_starts)]
     cands = [pts] + _local_maxima(group, key, box, start_sets)
     best_lb = np.full(n_ent, -np.inf)
     best_x = np.zeros((n_ent, 3))

@@ -100,7 +100,7 @@ class BoundSettings:
         "For entries with sup ≈ 0: stop when upper - lower ≤ abs_tol × largest entry of the matrix.", default=1e-6
     )
     max_boxes: int = _doc("Budget: boxes processed per bound before the gap reached is reported.", default=20000)
-    starts: int = _doc("IPOPT multi-start: best grid points per objective, besides the 8 box corners.", default=4)
+    starts: int = _doc("IPOPT multi-start: best sample points per objective, besides its best box corner.", default=4)
 
 
 @dataclass(frozen=True)
