@@ -5,14 +5,17 @@ x = (δm1 [kg], δm2 [kg], q2 [rad]) ∈ [-c1·M̃1, c1·M̃1] × [-c2·M̃2, c2
 absolute value (and of ‖ΔG‖₂ for ``delta_G_norm2``):
 
 * the **upper** bound is sound: interval arithmetic (:mod:`verify.interval`, outward rounding) walked over the
-  CasADi expression graph of the model itself (:mod:`verify.graph`), refined by branch and bound with bisection,
-  a monotonicity test (a box on which ∂f/∂x_i has one sign is reduced to the face where f is larger) and the
-  mean-value form f(X) ⊂ f(m) + J(X)(X - m), intersected with the natural enclosure;
+  CasADi expression graph of the model (:mod:`verify.graph`) — the Lagrangian-derived graph after exact
+  cancellation (:mod:`verify.simplify`), its non-binary64 constants given as enclosures — refined by branch and
+  bound with bisection, a monotonicity test (a box on which ∂f/∂x_i has one sign is reduced to the face where f
+  is larger) and the mean-value form f(X) ⊂ f(m) + J(X)(X - m), intersected with the natural enclosure;
 * the **lower** bound is the value at a **witness** point of the box, evaluated in interval arithmetic at that
   point so that it is rigorously ≤ the true sup. Witnesses come from the box corners, a grid, CasADi ``nlpsol``
   with IPOPT (multi-start) and the midpoints branch and bound visits;
-* refinement stops when upper ≤ lower + max(rel_tol·lower, abs_tol·(largest entry of the same matrix)), or when
-  the budget of boxes runs out (status ``budget``, the gap reached is reported);
+* refinement stops when upper ≤ lower·(1 + rel_tol) — for an entry whose sup is (nearly) zero, when
+  upper - lower ≤ abs_tol·(largest entry of the same matrix) — or when the budget of boxes runs out (status
+  ``budget``, the gap reached is reported; a box with no finite bound yet gets ten times the budget, then
+  :class:`BoundsError`);
 * an entry that is identically zero on the box is proved zero by exact simplification in sympy (status
   ``zero``), not bounded.
 
