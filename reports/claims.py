@@ -17,15 +17,12 @@ import numpy as np
 
 from reports.fmt import flag, num, pct, sci, vec
 from verify.model import ArmModel
+from verify.xi import TABLE1
 
 __all__ = ["PAPER_TABLE1", "PAPER_UNCERTAINTY", "paper_claims"]
 
 # The paper's Table I, as printed: the claims under test.
-PAPER_TABLE1 = {
-    "M_o": [[12.0, 1.0], [1.0, 1.0]],  # G = Mo^-1 with Mo at q2 = π/2
-    "delta_G": [[-0.0159, -0.0119], [-0.0119, 0.4197]],
-    "M_inv_abs": [[0.0750, 0.1028], [0.1028, 1.5106]],
-}
+PAPER_TABLE1 = {"M_o": [[12.0, 1.0], [1.0, 1.0]], **TABLE1}  # G = Mo^-1 with Mo at q2 = π/2; ΔG, |M^-1| as printed
 PAPER_UNCERTAINTY = 0.27  # "maximum permissible uncertainties ... up to 27 % in link masses"
 _PRINTED = 0.5e-4  # Table I prints 4 decimals: agreement means within half a unit of the last place
 _EXACT = 1e-9  # identities of the model evaluated in floating point
