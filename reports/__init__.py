@@ -6,8 +6,6 @@ Public API: :func:`render_report` (certificate + simulation -> HTML text and PDF
 
 from __future__ import annotations
 
-import platform
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +14,7 @@ from reports.data import ReportInputError, SimData, load_certificate_file, load_
 from reports.figures import draw_all
 from reports.html import render_html
 from reports.pdf import render_pdf
-from verify.certificate import write_atomic
+from verify.certificate import software_versions, write_atomic
 
 __all__ = ["ReportInputError", "SimData", "load_certificate_file", "load_sim", "render_report", "write_report",
            "report_versions"]
@@ -24,13 +22,7 @@ __all__ = ["ReportInputError", "SimData", "load_certificate_file", "load_sim", "
 
 def report_versions() -> dict[str, str]:
     """Versions of the packages that lay out the report."""
-    out = {"python": platform.python_version()}
-    for dist in ("matplotlib", "jinja2", "typst"):
-        try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            out[dist] = "not installed"
-    return out
+    return software_versions(("matplotlib", "jinja2", "typst"))
 
 
 def render_report(cert: dict[str, Any], sim: SimData | None, command: str) -> tuple[str, bytes]:

@@ -17,17 +17,12 @@ from rich.console import Console
 
 from reports.content import has_gains
 from reports.data import ReportInputError, load_certificate_file, load_sim
+from verify.cli import OneLineParser
 from verify.spec import SpecError, load_spec, spec_sha256
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line and exit 2, without argparse's usage block
-        print(f"error: {message}", file=sys.stderr)
-        raise SystemExit(2)
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m reports", description=__doc__.splitlines()[0])
+    p = OneLineParser(prog="python -m reports", description=__doc__.splitlines()[0])
     p.add_argument("spec", nargs="?", help="design spec (TOML); default: the paper's design")
     p.add_argument("--out", metavar="DIR", required=True, help="write DIR/report.html and DIR/report.pdf")
     p.add_argument("--cert", metavar="FILE", help="reuse this certificate.json instead of computing it")

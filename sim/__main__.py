@@ -6,7 +6,6 @@ failure -> one line saying where and why, exit 1, nothing written.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -15,6 +14,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from verify.cli import OneLineParser
 from verify.spec import SpecError, load_spec
 
 from .errors import SimError
@@ -59,7 +59,7 @@ def _table(sweep: Sweep) -> Table:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sim", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="python -m sim", description=__doc__.splitlines()[0])
     parser.add_argument("spec", nargs="?", default=None, help="spec TOML (default: the paper's design)")
     parser.add_argument("--out", required=True, help="output folder for metrics.json and <run>.npz")
     parser.add_argument("--cert", default=None, help="certificate JSON (default: verify.certify(spec))")

@@ -85,10 +85,13 @@ def load_certificate(path: str | Path) -> dict[str, Any]:
         return json.load(fh)
 
 
-def software_versions() -> dict[str, str]:
-    """Versions of Python and of the numerical packages the result depends on."""
+NUMERICAL_PACKAGES = ("casadi", "cvxpy", "clarabel", "numpy", "scipy", "python-flint", "mpmath", "sympy")
+
+
+def software_versions(dists=NUMERICAL_PACKAGES) -> dict[str, str]:
+    """Versions of Python and of the packages ``dists`` (default: those the result depends on)."""
     out = {"python": platform.python_version()}
-    for dist in ("casadi", "cvxpy", "clarabel", "numpy", "scipy", "python-flint", "mpmath", "sympy"):
+    for dist in dists:
         try:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:

@@ -16,19 +16,21 @@ from rich.table import Table
 from .certificate import write_certificate
 from .spec import SpecError, load_spec
 
-__all__ = ["main", "summary"]
+__all__ = ["OneLineParser", "main", "summary"]
 
 EXIT = {"certified": 0, "not_certified": 1, "undecided": 1}
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2 (argparse prints usage too)
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line on stderr and exit code 2 (no usage block)."""
+
+    def error(self, message: str) -> None:
         print(f"error: {message}", file=sys.stderr)
         raise SystemExit(2)
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m verify.bounds", description=__doc__.splitlines()[0])
+    p = OneLineParser(prog="python -m verify.bounds", description=__doc__.splitlines()[0])
     p.add_argument("spec", nargs="?", help="design spec (TOML); default: the paper's design")
     p.add_argument("--out", metavar="DIR", help="write DIR/certificate.json")
     p.add_argument("--check", action="store_true", help="print only the verdict line (a CI gate)")
