@@ -83,3 +83,8 @@ def test_cli_missing_file_and_bad_flag(tmp_path):
         r = subprocess.run([sys.executable, "-m", "verify.bounds", *args], capture_output=True, text=True,
                            timeout=120)
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_omitted_trajectories_default_to_table_ii():
+    text = DEFAULT_TOML[:DEFAULT_TOML.index("[[trajectory]]")]
+    assert parse_spec(text).trajectory == default_spec().trajectory

@@ -140,11 +140,9 @@ class Simulation:
 
 
 def _paper_trajectories() -> tuple[Trajectory, ...]:
-    return (
-        Trajectory(name="circle", kind="circle", center=(1.0, 1.0), radius=0.5, tf=5.0, start=(1.3, 1.2)),
-        Trajectory(name="figure8", kind="figure8", center=(1.0, 1.0), length=0.25, width=0.25, tf=5.0,
-                   start=(1.3, 1.0)),
-    )
+    """Table II's references, read from :data:`DEFAULT_TOML` so that the paper's values stand in one place."""
+    tables = tomllib.loads(DEFAULT_TOML)["trajectory"]
+    return tuple(_build(Trajectory, f"trajectory[{i}]", t) for i, t in enumerate(tables))
 
 
 @dataclass(frozen=True)
