@@ -76,8 +76,8 @@ def main(argv: list[str] | None = None) -> int:
             except ReportInputError as exc:
                 print(f"error: {exc}", file=sys.stderr)
                 return 2
-    if sim is None and not has_gains(cert):
-        err.print(f"simulation skipped: no feasible gains ({cert['verdict']})")
+    if sim is None and cert["gains"]["default_formulation"] is not None and not has_gains(cert):
+        err.print(f"simulation skipped: the named formulation has no feasible gains ({cert['verdict']})")
     elif sim is None:
         code = _simulate(spec, cert, out / "sim", err)
         if code:
@@ -105,7 +105,7 @@ def _simulate(spec, cert, folder: Path, err: Console) -> int:
     except SimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    runs = len(spec.trajectory) * len(spec.simulation.controllers) * len(spec.simulation.mass_scale)
+    runs = setup.n_runs
     try:
         with Progress(TextColumn("simulation: {task.description}"), BarColumn(), MofNCompleteColumn(),
                       TimeElapsedColumn(), console=err, transient=True) as progress:

@@ -16,8 +16,10 @@ import casadi as ca
 import numpy as np
 
 from reports.fmt import flag, num, pct, sci, vec
+from sim.metrics import INU_READINGS
 from verify.model import ArmModel
-from verify.xi import TABLE1
+from verify.paper import TABLE1, TABLE3, is_paper_design
+from verify.spec import spec_from_dict
 
 __all__ = ["PAPER_TABLE1", "PAPER_UNCERTAINTY", "paper_claims"]
 
@@ -249,6 +251,45 @@ def _table3_rows(sim: Any) -> list[Row]:
     return rows
 
 
+def _table3_printed_rows(sim: Any) -> list[Row]:
+    """The printed Table III against the torque floor of each INU reading, and against the measured runs."""
+    if sim is None:
+        return []
+    floors = {ref["trajectory"]: ref for ref in sim.metrics["reference"]}
+    runs = [m for m in sim.run_meta() if m["trajectory"] == TABLE3["trajectory"]
+            and m["mass_scale"] == TABLE3["mass_scale"]]
+    printed = TABLE3["controllers"]
+    rows = []
+    for key, (formula, _, _) in INU_READINGS.items():
+        if not all(key in ref for ref in floors.values()):
+            continue  # a simulation folder from before this reading existed
+        below = {t: ref[key] for t, ref in floors.items() if printed["proposed"]["INU"] < ref[key]}
+        # the floor is at nominal masses: compare the nominal runs only
+        measured = [m[key] / floors[m["trajectory"]][key] for m in sim.run_meta() if key in m and m["mass_scale"] == 0]
+        p = next((m for m in runs if m["controller"] == "proposed" and key in m), None)
+        per_ref = "; ".join(f"{t} {num(r[key])}" for t, r in floors.items())
+        found = (f"torque floor (exact tracking, nominal masses) {per_ref}"
+                 + (f"; every nominal-mass run measured here spends ≥ {num(min(measured), 3)} × its floor"
+                    if measured else "")
+                 + (f"; proposed on the {TABLE3['trajectory']} {num(p[key])}" if p else ""))
+        if below:
+            verdict = flag(f"cannot be {formula} of this plant on {' or '.join(below)} (below the floor)", False)
+        else:
+            verdict = flag("consistent: not below the floor of either reference"
+                           + (f" (printed / measured = {num(printed['proposed']['INU'] / p[key], 3)})" if p else ""),
+                           True)
+        rows.append([f"Table III as printed, INU read as {formula}",
+                     f"proposed {printed['proposed']['INU']:g}, component-wise [60] "
+                     f"{printed['componentwise']['INU']:g}, vector [60] {printed['vector']['INU']:g}",
+                     found, verdict])
+    for metric, unit in (("INE", "rad·s"), ("peak", "N·m")):
+        here = {m["controller"]: (max(m["peak_torque"]) if metric == "peak" else m["INE"]) for m in runs}
+        rows.append([f"Table III as printed, {metric}", "; ".join(f"{c} {v[metric]:g}" for c, v in printed.items())
+                     + f" {unit}", "; ".join(f"{c} {num(v)}" for c, v in here.items()) + f" {unit} (measured, "
+                     f"{TABLE3['trajectory']}, nominal)", flag("measured", None)])
+    return rows
+
+
 def _sliding_rows(sim: Any, spec: dict[str, Any]) -> list[Row]:
     if sim is None:
         return []
@@ -298,6 +339,8 @@ def paper_claims(cert: dict[str, Any], sim: Any) -> list[Row]:
     rows += _table1_rows(cert, model)
     rows += _uncertainty_rows(cert)
     rows += _table3_rows(sim)
+    if is_paper_design(spec_from_dict(spec)):
+        rows += _table3_printed_rows(sim)
     rows += _sliding_rows(sim, spec)
     return rows
 

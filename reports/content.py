@@ -12,6 +12,8 @@ from reports.claims import PAPER_TABLE1, paper_claims
 from reports.data import SimData
 from reports.fmt import angle, flag, mat, num, para, pct, sci, table, vec
 from verify.certificate import certificate_hash
+from verify.paper import TABLE3, is_paper_design
+from verify.spec import spec_from_dict
 
 __all__ = ["VERDICT_LABEL", "FIGURE_CAPTIONS", "build_content", "has_gains", "number_blocks", "mass_label"]
 
@@ -62,7 +64,7 @@ def _formulations(cert: dict[str, Any]) -> str:
     plain = [f for f, x in xi.items() if x["m_matrix"]["holds"]]
     tau = [f for f, x in xi.items() if x["tau"]["m_matrix"]["holds"]]
     return (f"ξ an M-matrix for: {', '.join(plain) or 'none'}; τI - B an M-matrix for: {', '.join(tau) or 'none'}; "
-            f"gains use: {cert['gains']['default_formulation']}")
+            f"gains use: {gains_label(cert)}")
 
 
 def _yn(v: bool | None) -> str:
@@ -83,7 +85,7 @@ def _design(cert: dict[str, Any]) -> list[dict[str, Any]]:
         ["η1, η2", "0.01", ", ".join(f"{v:g}" for v in ctl["eta"])],
         ["tanh slope (eq 26)", "1000", f"{ctl['tanh_slope']:g}"],
         ["boundary layer δ, τ = tanh(slope·δ)", "-", f"δ = {g['boundary_layer']:g}, τ = {num(g['tau'], 6)}"],
-        ["formulation of the gains", "paper", g["default_formulation"]],
+        ["formulation of the gains", "paper", gains_label(cert)],
         ["G = Mo⁻¹ (q2 = π/2)", {"m": [["12", "1"], ["1", "1"]], "sup": "-1"},
          {**mat(_mo_half_pi(cert)), "sup": "-1"}],
         ["ΔG (paper's procedure)", mat(PAPER_TABLE1["delta_G"]), mat(pp["delta_G"])],
@@ -173,16 +175,38 @@ def _uncertainty(cert: dict[str, Any]) -> list[dict[str, Any]]:
     ]
 
 
-def _floor(metrics: dict[str, Any], run: dict[str, Any]) -> float | None:
-    """The torque floor of a run: the reference entry of its trajectory (and mass case, if given)."""
+def _floor(metrics: dict[str, Any], run: dict[str, Any], reading: str = "INU") -> float | None:
+    """The torque floor of a run in one INU reading: the reference entry of its trajectory (and mass case)."""
     best = None
     for ref in metrics["reference"]:
         if ref.get("trajectory") != run["trajectory"]:
             continue
         if "mass_scale" in ref and ref["mass_scale"] != run["mass_scale"]:
             continue
-        best = ref.get("INU")
+        best = ref.get(reading)
     return best
+
+
+def _paper_table3(sim: SimData) -> list[dict[str, Any]]:
+    """The paper's Table III as printed beside the measured runs of the same reference and mass case."""
+    runs = {m["controller"]: m for m in sim.run_meta()
+            if m["trajectory"] == TABLE3["trajectory"] and m["mass_scale"] == TABLE3["mass_scale"]}
+    rows = []
+    for ctl, printed in TABLE3["controllers"].items():
+        m = runs.get(ctl, {})
+        floors = {k: _floor(sim.metrics, m, k) if m else None for k in ("INU", "INU_L2")}
+        rows.append([ctl, f"{printed['INE']:g}", num(m.get("INE")), f"{printed['INU']:g}", num(m.get("INU")),
+                     num(floors["INU"]), num(m.get("INU_L2")), num(floors["INU_L2"]), f"{printed['peak']:g}",
+                     num(max(m["peak_torque"])) if m else "-"])
+    return [
+        para(f"The paper's Table III as printed beside this analysis ({TABLE3['trajectory']}, nominal masses: "
+             "the paper names no reference; it discusses the table with the first scenario). INU is given in two "
+             "readings with the torque floor of each: ∫‖u‖₂ dt, the paper's definition read literally, and the "
+             "signal 2-norm (∫‖u‖₂² dt)^½. Nothing is tuned to the printed numbers."),
+        table("tab-table3", "The paper's Table III beside the measured runs", [
+            "Controller", "INE (paper)", "INE", "INU (paper)", "∫‖u‖₂ dt", "Floor", "(∫‖u‖₂² dt)^½", "Floor",
+            "Peak (paper)", "Peak"], rows),
+    ]
 
 
 def _tag(t: Any) -> str:
@@ -190,14 +214,27 @@ def _tag(t: Any) -> str:
 
 
 def has_gains(cert: dict[str, Any]) -> bool:
-    """Whether the proposed controller can run: the gains of the default formulation are feasible."""
+    """Whether the proposed controller can run: a formulation is chosen (the verdict's, or the spec's) and its
+    gains are feasible."""
     g = cert["gains"]
-    return bool(g["formulations"][g["default_formulation"]]["feasible"])
+    f = g["default_formulation"]
+    return f is not None and bool(g["formulations"][f]["feasible"])
+
+
+def gains_label(cert: dict[str, Any]) -> str:
+    """Which gains the proposed controller uses, in words."""
+    g = cert["gains"]
+    f = g["default_formulation"]
+    if f is None:
+        return "none: not certified, so the proposed controller is not run"
+    if f == g["decided_by"]:
+        return f"{f} (the formulation that decided the verdict)"
+    return f"{f} (named in the spec; the verdict was decided by {g['decided_by'] or 'none'})"
 
 
 def _simulation(cert: dict[str, Any], sim: SimData | None, trajectories: list[str]) -> list[dict[str, Any]]:
     if sim is None:
-        if not has_gains(cert):
+        if cert["gains"]["default_formulation"] is not None and not has_gains(cert):
             return [para(f"No simulation: the gains of the {cert['gains']['default_formulation']} formulation are "
                          "infeasible for this box, so the proposed controller cannot be run.")]
         return [para("No simulation was given.")]
@@ -220,7 +257,10 @@ def _simulation(cert: dict[str, Any], sim: SimData | None, trajectories: list[st
     v = sum(m["reachability_violations"] for m in inside)
     reach = (f"Reachability check: over the {len(inside)} runs of the proposed controller inside the certified "
              f"box, {v} samples violate s_i·ṡ_i ≤ -η_i|s_i| where |s_i| ≥ δ.")
+    skipped = [para(f"{name}: {why}.") for name, why in sim.metrics.get("skipped", {}).items()]
     blocks = [
+        *skipped,
+        para(f"Gains of the proposed controller: {gains_label(cert)}."),
         para("INE = ∫‖e‖ dt [rad·s]; INU = ∫‖u‖ dt [N·m·s]; floor: the INU of the exact inverse-dynamics "
              "torque M(r) r̈ + N(r, ṙ) along the reference with nominal masses; reach: the first time |s_i| "
              "≤ δ [s]; violations: samples where the reaching condition fails outside the boundary layer."),
@@ -229,6 +269,8 @@ def _simulation(cert: dict[str, Any], sim: SimData | None, trajectories: list[st
                        "Peak |u1|", "Peak |u2|", "Reach t1, t2", "Violations"], rows),
         para(reach),
     ]
+    if is_paper_design(spec_from_dict(cert["spec"])):
+        blocks += _paper_table3(sim)
     for name, caption in FIGURE_CAPTIONS:
         blocks.append({"kind": "figure", "name": name, "caption": caption})
     return blocks

@@ -71,7 +71,7 @@ def main(argv=None) -> int:
     except (SpecError, SimError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    runs = len(spec.trajectory) * len(spec.simulation.controllers) * len(spec.simulation.mass_scale)
+    runs = setup.n_runs
     start = time.perf_counter()
     try:
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
@@ -85,6 +85,8 @@ def main(argv=None) -> int:
     written = write_outputs(sweep, args.out)
     console = Console() if sys.stdout.isatty() else Console(width=160)
     console.print(_table(sweep))
+    for name, why in setup.skipped.items():
+        console.print(f"{name}: {why}", markup=False, highlight=False)
     if setup.gains is not None:
         console.print(f"proposed: gains of formulation {setup.gains.formulation!r}; certificate verdict "
                       f"{setup.certificate_verdict!r}", markup=False, highlight=False)

@@ -2,13 +2,15 @@
 
 Plant: M(q; m) q̈ + N(q, q̇; m) = u with the true masses m = M̃ (1 + s) (the model of :mod:`verify.model`).
 State x = (q, q̇); the true masses are the integrator parameter, so one integrator serves every mass case and
-the batch mode maps it over many. The integrands of INE = ∫‖e‖₂ dt and INU = ∫‖u‖₂ dt are CVODES quadratures
+the batch mode maps it over many. The integrands of INE = ∫‖e‖₂ dt, INU = ∫‖u‖₂ dt and ∫‖u‖₂² dt (for the
+signal-norm reading INU_L2 = (∫‖u‖₂² dt)^½, see :data:`sim.metrics.INU_READINGS`) are CVODES quadratures
 (included in its error control). The loop is stiff (tanh slope 1000): CVODES BDF with Newton and the exact
 Jacobian that CasADi generates.
 """
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from typing import Any
@@ -42,6 +44,7 @@ class RunResult:
     arrays: dict[str, np.ndarray]
     INE: float
     INU: float
+    INU_L2: float
     stats: dict[str, Any] = field(default_factory=dict)
 
 
@@ -80,7 +83,7 @@ class ClosedLoop:
         cl = loop(r, rd, rdd)
         # common-subexpression elimination: the reference, controller and plant share many terms (≈ -30 % work)
         dae = {"t": t, "x": x, "p": m, "ode": ca.cse(ca.vertcat(qd, cl["qdd"])),
-               "quad": ca.cse(ca.vertcat(ca.norm_2(cl["e"]), ca.norm_2(cl["u"])))}
+               "quad": ca.cse(ca.vertcat(ca.norm_2(cl["e"]), ca.norm_2(cl["u"]), ca.sumsqr(cl["u"])))}
         self._dae = dae
         self._opts = {"abstol": sim.atol, "reltol": sim.rtol, "max_num_steps": max_num_steps,
                       "quad_err_con": True, "disable_internal_warnings": True}
@@ -134,7 +137,7 @@ class ClosedLoop:
         Y = outs.full().T
         arrays.update({k: Y[:, 2 * j:2 * j + 2].copy() for j, k in enumerate(self._output_names)})
         return RunResult(self.law.name, self.ref.trajectory.name, masses, arrays,
-                         INE=float(Q[0, -1]), INU=float(Q[1, -1]),
+                         INE=float(Q[0, -1]), INU=float(Q[1, -1]), INU_L2=math.sqrt(float(Q[2, -1])),
                          stats={k: int(stats[k]) for k in _STATS if k in stats})
 
     def simulate_batch(self, masses, threads: int = 2) -> dict[str, np.ndarray]:

@@ -13,6 +13,7 @@ INU.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -24,7 +25,7 @@ from .closedloop import RunResult
 from .errors import SimError
 from .trajectories import Reference
 
-__all__ = ["reach_times", "reachability", "peak_torque", "torque_floor", "in_certified_box", "mass_tag",
+__all__ = ["INU_READINGS", "reach_times", "reachability", "peak_torque", "torque_floor", "in_certified_box", "mass_tag",
            "run_name", "run_metrics", "KEEP_VIOLATIONS"]
 
 KEEP_VIOLATIONS = 10
@@ -86,13 +87,25 @@ def peak_torque(u: np.ndarray) -> list[float]:
     return [float(v) for v in np.abs(u).max(axis=0)]
 
 
-def torque_floor(spec: Spec, model: ArmModel, ref: Reference, *, rel_tol: float = 1e-12) -> float:
-    """∫‖M(r) r̈ + N(r, ṙ)‖₂ dt over [0, tf] with nominal masses.
+#: Readings of "the integral norm of the control action" (INU), each a metric of every run and of the torque floor:
+#: name -> (formula, integrand of u (2, n) -> (n,), map from the integral to the reading). ``INU`` is the paper's
+#: definition read literally; ``INU_L2`` the signal 2-norm, one reading under which the paper's printed Table III
+#: values are not below the floor of this plant (reports/claims.py tests which readings are consistent).
+INU_READINGS = {
+    "INU": ("∫‖u‖₂ dt", lambda u: np.linalg.norm(u, axis=0), lambda v: v),
+    "INU_L2": ("(∫‖u‖₂² dt)^½", lambda u: np.sum(u * u, axis=0), math.sqrt),
+}
+
+
+def torque_floor(spec: Spec, model: ArmModel, ref: Reference, *, reading: str = "INU",
+                 rel_tol: float = 1e-12) -> float:
+    """The ``reading`` of INU (:data:`INU_READINGS`, default ∫‖·‖₂ dt) of M(r) r̈ + N(r, ṙ) with nominal masses.
 
     Composite 10-point Gauss-Legendre on 2^k equal panels, k raised until two successive estimates agree to
     ``rel_tol`` (the integrand is a smooth function of t given in closed form, so this converges fast; an
     ODE quadrature at the loop's tolerances would carry its ~1e-7 relative error into the yardstick).
     """
+    _, integrand, finish = INU_READINGS[reading]
     tau = ref.torque(model)
     masses = np.asarray(model.masses, dtype=float)
     nodes, weights = np.polynomial.legendre.leggauss(10)
@@ -101,7 +114,7 @@ def torque_floor(spec: Spec, model: ArmModel, ref: Reference, *, rel_tol: float 
         edges = np.linspace(0.0, ref.tf, panels + 1)
         half = 0.5 * np.diff(edges)
         t = ((edges[:-1] + half)[:, None] + half[:, None] * nodes[None, :]).ravel()
-        values = np.linalg.norm(np.asarray(tau.map(t.size)(t[None, :], masses)), axis=0)
+        values = integrand(np.asarray(tau.map(t.size)(t[None, :], masses)))
         return float(np.sum(values.reshape(panels, -1) * weights[None, :] * half[:, None]))
 
     previous = estimate(64)
@@ -110,7 +123,7 @@ def torque_floor(spec: Spec, model: ArmModel, ref: Reference, *, rel_tol: float 
         if not np.isfinite(value):
             raise SimError(f"torque floor of {ref.trajectory.name!r}: non-finite value")
         if abs(value - previous) <= rel_tol * abs(value):
-            return value
+            return float(finish(value))
         previous = value
     raise SimError(f"torque floor of {ref.trajectory.name!r}: Gauss-Legendre did not converge to {rel_tol:g} "
                    f"(last two estimates {previous!r}, {value!r})")
@@ -147,6 +160,7 @@ def run_metrics(spec: Spec, result: RunResult, mass_scale: float) -> dict[str, A
         "q2_in_box": bool(np.all((a["q"][:, 1] >= q2_lo) & (a["q"][:, 1] <= q2_hi))),
         "INE": result.INE,
         "INU": result.INU,
+        "INU_L2": result.INU_L2,
         "peak_torque": peak_torque(a["u"]),
         "reach_time": reach_times(a["t"], a["s"], ctl.delta),
         "reachability_violations": reach["count"],

@@ -18,14 +18,14 @@ from typing import Any
 import numpy as np
 
 from verify.certificate import write_atomic
-from verify.gains import GainError, GainLaw, gain_law
+from verify.gains import GainError, GainLaw, gain_formulation, gain_law
 from verify.model import ArmModel
 from verify.spec import Spec, spec_sha256, spec_to_dict
 
 from .closedloop import ClosedLoop, RunResult
 from .controllers import baseline_gains, control_law
 from .errors import SimError
-from .metrics import run_metrics, torque_floor
+from .metrics import INU_READINGS, run_metrics, torque_floor
 from .trajectories import Reference, reference
 
 __all__ = ["Setup", "Sweep", "prepare", "check_certificate", "run_sweep", "simulate_batch", "write_outputs",
@@ -72,26 +72,45 @@ class Setup:
     baselines: dict[str, dict[str, Any]]
     certificate_sha256: str | None = None
     certificate_verdict: str | None = None
+    controllers: tuple[str, ...] = ()
+    skipped: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def n_runs(self) -> int:
+        """Runs of :func:`run_sweep`: trajectories × controllers that run × mass cases."""
+        return len(self.references) * len(self.controllers) * len(self.spec.simulation.mass_scale)
 
 
 def prepare(spec: Spec, certificate: dict[str, Any] | None) -> Setup:
-    """Validate references and certificate; build the gain law (if ``proposed`` runs) and baseline gains."""
+    """Validate references and certificate; build the gain law (if ``proposed`` runs) and baseline gains.
+
+    ``proposed`` uses the gains of the formulation that decided the verdict unless the spec names one; when the
+    design is not certified and none is named it is not run (``Setup.skipped`` says why) and the baselines run.
+    """
     model = ArmModel(spec.arm)
     refs = {t.name: reference(t, spec.arm) for t in spec.trajectory}
     gains = None
-    if "proposed" in spec.simulation.controllers:
+    controllers = list(spec.simulation.controllers)
+    skipped = {}
+    if "proposed" in controllers:
         if certificate is None:
             raise SimError("controller 'proposed' needs a certificate")
         check_certificate(spec, certificate)
-        try:
-            gains = gain_law(spec, certificate)
-        except GainError as exc:
-            raise SimError(f"certificate {exc}") from None
+        if gain_formulation(spec, certificate) is None:
+            controllers.remove("proposed")
+            skipped["proposed"] = (f"not run: the design is {certificate.get('verdict')!r}, so no formulation has "
+                                   "certified gains (set controller.formulation to run one anyway)")
+        else:
+            try:
+                gains = gain_law(spec, certificate)
+            except GainError as exc:
+                raise SimError(f"certificate {exc}") from None
     baselines = {}
-    if {"componentwise", "vector"} & set(spec.simulation.controllers):
+    if {"componentwise", "vector"} & set(controllers):
         baselines = {name: baseline_gains(spec, model, ref) for name, ref in refs.items()}
     cert = certificate if isinstance(certificate, dict) else {}
-    return Setup(spec, model, refs, gains, baselines, cert.get("sha256"), cert.get("verdict"))
+    return Setup(spec, model, refs, gains, baselines, cert.get("sha256"), cert.get("verdict"), tuple(controllers),
+                 skipped)
 
 
 @dataclass
@@ -109,6 +128,7 @@ class Sweep:
         return {"spec_sha256": spec_sha256(st.spec), "certificate_sha256": st.certificate_sha256,
                 "certificate_verdict": st.certificate_verdict,
                 "formulation": st.gains.formulation if st.gains is not None else None,
+                "skipped": st.skipped,
                 "runs": self.metrics, "reference": self.reference,
                 "baseline_gains": st.baselines}
 
@@ -118,8 +138,9 @@ def run_sweep(setup: Setup, on_run: Callable[[str], None] | None = None) -> Swee
     spec = setup.spec
     sweep = Sweep(setup)
     for tname, ref in setup.references.items():
-        sweep.reference.append({"trajectory": tname, "INU": torque_floor(spec, setup.model, ref)})
-        for cname in spec.simulation.controllers:
+        sweep.reference.append({"trajectory": tname, **{k: torque_floor(spec, setup.model, ref, reading=k)
+                                                        for k in INU_READINGS}})
+        for cname in setup.controllers:
             law = control_law(cname, spec, setup.model, ref, setup.gains, setup.baselines.get(tname))
             loop = ClosedLoop(spec, setup.model, ref, law)
             for scale in spec.simulation.mass_scale:

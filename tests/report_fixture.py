@@ -65,6 +65,7 @@ def fixture_certificate(verdict: str = "certified") -> dict[str, Any]:
         mu[f] = {"uniform": 0.3 - 0.02 * k, "uniform_tau": 0.29 - 0.02 * k, "incremental": 0.275 - 0.01 * k,
                  "frontier": [[float(a), float(b)] for a, b in front if b > 0]}
         forms[f] = {"matrix": T.tolist(), "inverse": np.linalg.inv(T).tolist() if ok else None, "feasible": ok}
+    decided_by = "product" if verdict == "certified" else None
     doc = {
         "schema_version": SCHEMA_VERSION, "spec": spec_to_dict(spec), "spec_sha256": spec_sha256(spec),
         "box": box, "bounds": bounds, "verdict": verdict,
@@ -77,7 +78,8 @@ def fixture_certificate(verdict: str = "certified") -> dict[str, Any]:
                                        "reproduced_at": [2.7, -0.27, math.pi], "max_abs_diff": 4e-5}},
         "max_uncertainty": mu,
         "gains": {"tau": tau, "boundary_layer": spec.controller.delta, "slope": spec.controller.tanh_slope,
-                  "c2": c2, "default_formulation": "paper", "M_inv_upper": bounds["M_inv"]["upper"],
+                  "c2": c2, "decided_by": decided_by, "default_formulation": decided_by,
+                  "M_inv_upper": bounds["M_inv"]["upper"],
                   "formulations": forms, "law": "K = (tau I - B)^-1 |phi_hat|",
                   "guarantee": "FIXTURE: reaching guaranteed where |s_i| >= boundary_layer"},
         "software": software_versions(),

@@ -26,7 +26,7 @@ def sampled_bounds(spec, n=(21, 21, 181)):
     return 1.05 * B + 1e-3, 1.05 * Mi + 1e-3
 
 
-def gains_certificate(spec, *, B=None, M_inv_upper=None, inverse_scale=1.0, formulation="paper"):
+def gains_certificate(spec, *, B=None, M_inv_upper=None, inverse_scale=1.0, formulation="product"):
     """A dict holding just the ``gains`` section (CONTRACTS.md layout) for ``spec``.
 
     ``inverse_scale`` < 1 plants gains that are too small.
@@ -43,5 +43,6 @@ def gains_certificate(spec, *, B=None, M_inv_upper=None, inverse_scale=1.0, form
     if inverse_scale != 1.0:
         entry["matrix"] = np.linalg.inv(inverse_scale * inverse).tolist()
     return {"gains": {"tau": ctl.tau, "slope": ctl.tanh_slope, "boundary_layer": ctl.delta,
-                      "c2": spec.uncertainty.mass[1], "default_formulation": "paper",
+                      "c2": spec.uncertainty.mass[1], "decided_by": formulation,
+                      "default_formulation": formulation,
                       "M_inv_upper": np.asarray(M_inv_upper).tolist(), "formulations": {formulation: entry}}}

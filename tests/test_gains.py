@@ -35,7 +35,7 @@ def test_K_is_eq22_evaluated_by_hand(q, qd, rd, rdd):
     dN = SPEC.uncertainty.mass[1] * SPEC.arm.masses[1] * np.abs(coriolis(L, q[1], qd, (0.0, 1.0)))
     lam, eta = np.array(SPEC.controller.lambda_), np.array(SPEC.controller.eta)
     phi_hand = np.array(g["M_inv_upper"]) @ dN + lam * (np.abs(qd) + np.abs(rd)) + np.abs(rdd) + eta
-    K_hand = np.array(g["formulations"]["paper"]["inverse"]) @ phi_hand
+    K_hand = np.array(g["formulations"]["product"]["inverse"]) @ phi_hand
     np.testing.assert_allclose(phi[0], phi_hand, rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(K[0], K_hand, rtol=1e-13, atol=1e-13)
     assert np.all(K > 0)
@@ -92,15 +92,15 @@ def _broken(path, value):
 
 
 @pytest.mark.parametrize("cert, field", [
-    (_broken(("gains", "formulations", "paper", "inverse"), None), "gains.formulations.paper.inverse"),
-    (_broken(("gains", "formulations", "paper", "feasible"), False), "gains.formulations.paper.inverse"),
-    (_broken(("gains", "formulations", "paper", "inverse"), [[1.0, -0.1], [0.0, 1.0]]), "must be entrywise"),
-    (_broken(("gains", "formulations", "paper", "inverse"), [[1.0, 0.0], [0.0, 1.0]]), "not the inverse"),
+    (_broken(("gains", "formulations", "product", "inverse"), None), "gains.formulations.product.inverse"),
+    (_broken(("gains", "formulations", "product", "feasible"), False), "gains.formulations.product.inverse"),
+    (_broken(("gains", "formulations", "product", "inverse"), [[1.0, -0.1], [0.0, 1.0]]), "must be entrywise"),
+    (_broken(("gains", "formulations", "product", "inverse"), [[1.0, 0.0], [0.0, 1.0]]), "not the inverse"),
     (_broken(("gains", "tau"), 0.5), "gains.tau"),
     (_broken(("gains", "c2"), 0.1), "gains.c2"),
     (_broken(("gains", "slope"), 10.0), "gains.slope"),
     (_broken(("gains", "M_inv_upper"), [[1.0, float("nan")], [0.0, 1.0]]), "gains.M_inv_upper"),
-    (_broken(("gains", "formulations"), {}), "gains.formulations.paper: missing"),
+    (_broken(("gains", "formulations"), {}), "gains.formulations.product: missing"),
     ({}, "gains: missing"),
 ])
 def test_unusable_gains_are_refused_with_one_line(cert, field):

@@ -219,7 +219,7 @@ def test_deterministic_and_verdict_follows_certificate(built, tmp_path):
     cert = fixture_certificate("not_certified")
     html3, _ = render_report(cert, None, "cmd")
     assert 'class="verdict not_certified"' in html3 and "Not certified" in html3
-    assert 'id="fig-path"' not in html3 and "No simulation: the gains of the paper formulation are infeasible" in html3
+    assert 'id="fig-path"' not in html3 and "none: not certified, so the proposed controller is not run" in html3
 
 
 def _finding(rows, item_prefix):

@@ -25,7 +25,7 @@ BAD = [
     ("c >= 1", DEFAULT_TOML.replace("mass = [0.27, 0.27]", "mass = [0.27, 1.0]"), "uncertainty.mass"),
     ("empty q2", DEFAULT_TOML.replace("q2   = [0.0, 3.141592653589793]", "q2 = [1.0, 1.0]"), "uncertainty.q2"),
     ("reversed q2", DEFAULT_TOML.replace("q2   = [0.0, 3.141592653589793]", "q2 = [3.0, 0.0]"), "uncertainty.q2"),
-    ("bad formulation", DEFAULT_TOML.replace('# formulation = "paper"', 'formulation = "best"'),
+    ("bad formulation", DEFAULT_TOML.replace('# formulation = "product"', 'formulation = "best"'),
      "controller.formulation"),
     ("bad trajectory kind", DEFAULT_TOML.replace('kind = "circle"', 'kind = "square"'), "trajectory[0].kind"),
     ("bad controller", DEFAULT_TOML + '\ncontrollers = ["pid"]\n', "simulation.controllers"),

@@ -74,7 +74,9 @@ def test_circle_refused_exactly_when_it_leaves_the_workspace_or_winds_around_the
     else:
         ref = reference(traj, SPEC.arm)
         r = ref.evaluate(np.linspace(0, 5, 1001))["r"]
-        assert np.abs(np.diff(r, axis=0)).max() < 1.0  # no 2π jump (fast near the base, but continuous)
+        # no 2π jump: a wrap shows as a step of about 2π; a circle that passes within millimetres of the base
+        # legitimately sweeps r1 by more than 1 rad per 5 ms sample (1.24 rad at d - R = 0.004 m), never by π
+        assert np.abs(np.diff(r, axis=0)).max() < math.pi
 
 
 @pytest.mark.parametrize("traj, match", [

@@ -296,8 +296,17 @@ def _check_gains(doc, holds, r: _Report) -> None:
     r.require(g["M_inv_upper"] == doc["bounds"]["M_inv"]["upper"], "gains.M_inv_upper is not bounds.M_inv.upper")
     r.require(g["c2"] == spec["uncertainty"]["mass"][1], "gains.c2 is not the spec's c2")
     r.require(g["slope"] == spec["controller"]["tanh_slope"], "gains.slope is not the spec's tanh_slope")
-    r.require(g["default_formulation"] == spec["controller"]["formulation"],
-              "gains.default_formulation is not the spec's controller.formulation")
+    decided_by = next((f for f in ("product", "separated") if holds[f] is True and holds[f + ".tau"] is True), None)
+    r.require(g["decided_by"] == decided_by, f"gains.decided_by = {g['decided_by']!r}: the numbers decide "
+                                             f"{decided_by!r}")
+    chosen = spec["controller"]["formulation"]
+    expected = chosen if chosen is not None else decided_by
+    r.require(g["default_formulation"] == expected, f"gains.default_formulation = {g['default_formulation']!r}: "
+                                                    f"should be {expected!r} (the spec's choice, else decided_by)")
+    if "table1" in g["formulations"]:
+        _check_table1(doc, g, r)
+    else:
+        r.require(chosen != "table1", "gains.formulations.table1: missing, but the spec's controller uses it")
     for f in FORMULATIONS:
         gf, where = g["formulations"][f], f"gains.formulations.{f}"
         r.require(gf["matrix"] == xi[f]["tau"]["matrix"], f"{where}.matrix is not xi.{f}.tau.matrix")
@@ -308,6 +317,29 @@ def _check_gains(doc, holds, r: _Report) -> None:
             r.require(gf["inverse"] == inv, f"{where}.inverse is not the exact inverse of tau I - B")
         else:
             r.require(gf["inverse"] is None, f"{where}.inverse must be null when not feasible")
+
+
+def _check_table1(doc, g, r: _Report) -> None:
+    """The Table I entry: B = |printed ΔG|·|Mo(π/2)| to rounding, τI − B, its exact inverse, the exact M-test."""
+    t1, where = g["formulations"]["table1"], "gains.formulations.table1"
+    printed = doc["paper_procedure"]["table1"]
+    arm = PointMassArm(doc["spec"]["arm"]["lengths"], doc["spec"]["arm"]["masses"])
+    M_o = arm.M(arm.nominal[0], arm.nominal[1], arb.pi() / 2)
+    B = t1["B"]
+    for i in range(2):
+        for j in range(2):
+            want = sum(abs(arb(printed["delta_G"][i][k])) * abs(M_o[k][j]) for k in range(2))
+            r.require(abs(want - B[i][j]) < B_REL_TOL * max(1.0, abs(B[i][j])),
+                      f"{where}.B[{i}][{j}] = {B[i][j]!r} is not |dG of Table I| |Mo(pi/2)| = {want.str(15)}")
+    r.require(t1["M_inv_upper"] == printed["M_inv_abs"], f"{where}.M_inv_upper is not Table I's |M^-1|")
+    r.require(t1["matrix"] == exact_float(shifted_identity_minus(B, g["tau"])), f"{where}.matrix is not tau I - B")
+    feasible, _ = m_matrix_test(shifted_identity_minus(B, g["tau"]))
+    r.require(t1["feasible"] == feasible, f"{where}.feasible should be {feasible}")
+    if feasible:
+        inv = exact_float(exact_inverse(shifted_identity_minus(B, g["tau"])))
+        r.require(t1["inverse"] == inv, f"{where}.inverse is not the exact inverse of tau I - B")
+    else:
+        r.require(t1["inverse"] is None, f"{where}.inverse must be null when not feasible")
 
 
 def _expected_verdict(doc, holds) -> str:

@@ -38,9 +38,9 @@ import casadi as ca
 import numpy as np
 
 from .model import ArmModel
-from .spec import FORMULATIONS, Spec
+from .spec import GAIN_FORMULATIONS, Spec
 
-__all__ = ["GainError", "GainLaw", "gain_law", "LAW"]
+__all__ = ["GainError", "GainLaw", "gain_formulation", "gain_law", "LAW"]
 
 LAW = ("K = (tau I - B)^-1 |phi_hat|; "
        "|phi_hat| = M_inv_upper |dN| + [lam_i(|qd_i| + |rd_i|) + |rdd_i| + eta_i]")
@@ -126,29 +126,45 @@ class GainLaw:
         return np.asarray(K).T, np.asarray(phi).T
 
 
-def gain_law(spec: Spec, certificate: dict[str, Any], formulation: str | None = None) -> GainLaw:
-    """The gain law of ``formulation`` (default: the spec's ``controller.formulation``) from a certificate.
+def gain_formulation(spec: Spec, certificate: dict[str, Any]) -> str | None:
+    """The formulation whose gains ``proposed`` uses: the spec's ``controller.formulation`` if set, else the one
+    that decided the certificate's verdict (``gains.decided_by``; None when the design is not certified)."""
+    if spec.controller.formulation is not None:
+        return spec.controller.formulation
+    gains = certificate.get("gains") if isinstance(certificate, dict) else None
+    return gains.get("decided_by") if isinstance(gains, dict) else None
 
-    Only ``certificate["gains"]`` is read (layout in CONTRACTS.md); its τ, slope, boundary layer and c2 must be
-    those of ``spec``. Raises :class:`GainError` with a one-line message otherwise.
+
+def gain_law(spec: Spec, certificate: dict[str, Any], formulation: str | None = None) -> GainLaw:
+    """The gain law of ``formulation`` (default: :func:`gain_formulation`) from a certificate.
+
+    Only ``certificate["gains"]`` is read (layout in ``verify/certificate.schema.json``); its τ, slope, boundary
+    layer and c2 must be those of ``spec``. Raises :class:`GainError` with a one-line message otherwise, also
+    when no formulation is named and none decided the verdict.
     """
-    formulation = spec.controller.formulation if formulation is None else formulation
-    if formulation not in FORMULATIONS:
-        raise GainError(f"formulation = {formulation!r}: must be one of {', '.join(FORMULATIONS)}")
     gains = certificate.get("gains") if isinstance(certificate, dict) else None
     if not isinstance(gains, dict):
         raise GainError("gains: missing from the certificate")
+    formulation = gain_formulation(spec, certificate) if formulation is None else formulation
+    if formulation is None:
+        raise GainError(f"gains.decided_by = null: the design is {certificate.get('verdict')!r}, so no formulation "
+                        "has certified gains (name one in controller.formulation to run it anyway)")
+    if formulation not in GAIN_FORMULATIONS:
+        raise GainError(f"formulation = {formulation!r}: must be one of {', '.join(GAIN_FORMULATIONS)}")
     ctl = spec.controller
     tau = _same("gains.tau", gains.get("tau"), ctl.tau)
     slope = _same("gains.slope", gains.get("slope"), ctl.tanh_slope)
     delta = _same("gains.boundary_layer", gains.get("boundary_layer"), ctl.delta)
     c2 = _same("gains.c2", gains.get("c2"), spec.uncertainty.mass[1])
-    M_inv_upper = _matrix("gains.M_inv_upper", gains.get("M_inv_upper"), nonneg=True)
     forms = gains.get("formulations")
     entry = forms.get(formulation) if isinstance(forms, dict) else None
     path = f"gains.formulations.{formulation}"
     if not isinstance(entry, dict):
-        raise GainError(f"{path}: missing from the certificate")
+        why = " (table1 is Table I as printed: the paper's design only)" if formulation == "table1" else ""
+        raise GainError(f"{path}: missing from the certificate{why}")
+    # Table I's entry carries the paper's printed |M⁻¹|, which the paper's own gains used in |φ̂|
+    M_inv_path = f"{path}.M_inv_upper" if "M_inv_upper" in entry else "gains.M_inv_upper"
+    M_inv_upper = _matrix(M_inv_path, entry.get("M_inv_upper", gains.get("M_inv_upper")), nonneg=True)
     if entry.get("feasible") is not True or entry.get("inverse") is None:
         raise GainError(f"{path}.inverse = {entry.get('inverse')!r}: no feasible gain for this formulation "
                         f"(tau I - B is not a nonsingular M-matrix)")

@@ -2,18 +2,15 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 from . import maxunc, xi
 from .bounds import BOUND_NAMES, box_of, compute_bounds
 from .certificate import SCHEMA_VERSION, seal, software_versions
+from .paper import PAPER_Q2_FOR_M_O
 from .spec import Spec, spec_sha256, spec_to_dict
 
 __all__ = ["PAPER_Q2_FOR_M_O", "assemble", "certify", "paper_bounds"]
-
-#: The paper computes Mo (and G = Mo⁻¹) at q2 = π/2 (Section III, step 2).
-PAPER_Q2_FOR_M_O = math.pi / 2
 
 
 def paper_bounds(spec: Spec, rel_tol: float | None = None) -> dict:

@@ -35,10 +35,13 @@ __all__ = [
     "spec_to_dict",
     "spec_sha256",
     "FORMULATIONS",
+    "GAIN_FORMULATIONS",
     "CONTROLLERS",
 ]
 
 FORMULATIONS = ("paper", "separated", "product")
+#: What `controller.formulation` may name: a certificate formulation, or Table I as printed (paper's design only).
+GAIN_FORMULATIONS = (*FORMULATIONS, "table1")
 CONTROLLERS = ("proposed", "componentwise", "vector")
 
 
@@ -76,8 +79,11 @@ class Controller:
     boundary_layer: float | None = _doc(
         "δ > 0: reaching is guaranteed only where |s_i| ≥ δ; default 3/tanh_slope.", default=None
     )
-    formulation: str = _doc(
-        "Formulation whose gains the `proposed` controller uses: paper, separated or product.", default="paper"
+    formulation: str | None = _doc(
+        "Gains the `proposed` controller uses. Default: those of the formulation that decided the verdict (none "
+        "when the design is not certified: then only the baselines run). Or one of paper, separated, product, and "
+        "table1 (the paper's design exactly as printed: ΔG and |M⁻¹| of Table I, Mo at q2 = π/2; no guarantee).",
+        default=None,
     )
 
     @property
@@ -177,7 +183,7 @@ lambda = [5.0, 5.0]
 eta    = [0.01, 0.01]
 tanh_slope = 1000.0
 # boundary_layer = 0.003  # default 3 / tanh_slope
-# formulation = "paper"   # gains used by the `proposed` controller
+# formulation = "product" # gains of `proposed`; default: the formulation that decided the verdict
 
 [[trajectory]]
 name = "circle"
@@ -283,8 +289,8 @@ def _validate(spec: Spec) -> None:
     _check(ctl.tanh_slope > 0, "controller.tanh_slope", ctl.tanh_slope, "must be > 0")
     if ctl.boundary_layer is not None:
         _check(ctl.boundary_layer > 0, "controller.boundary_layer", ctl.boundary_layer, "must be > 0")
-    _check(ctl.formulation in FORMULATIONS, "controller.formulation", ctl.formulation,
-           f"must be one of {', '.join(FORMULATIONS)}")
+    _check(ctl.formulation is None or ctl.formulation in GAIN_FORMULATIONS, "controller.formulation",
+           ctl.formulation, f"must be one of {', '.join(GAIN_FORMULATIONS)} (or absent: the verdict's)")
     _check(0 < bnd.rel_tol < 1, "bounds.rel_tol", bnd.rel_tol, "must be in (0, 1)")
     _check(0 < bnd.abs_tol < 1, "bounds.abs_tol", bnd.abs_tol, "must be in (0, 1)")
     _check(bnd.max_boxes > 0, "bounds.max_boxes", bnd.max_boxes, "must be > 0")

@@ -39,12 +39,12 @@ from .exact import (
     shifted_identity_minus,
     symmetric_pd_test,
 )
+from .paper import PAPER_Q2_FOR_M_O, TABLE1, is_paper_design, table1_B
 from .spec import FORMULATIONS, Spec
 
 __all__ = [
     "FORMULATIONS",
     "SOUND_BOUND",
-    "TABLE1",
     "m_matrix",
     "symmetric_pd",
     "compare_conditions",
@@ -61,11 +61,6 @@ __all__ = [
 SOUND_BOUND = {"separated": "abs_delta_G_abs_M_o", "product": "delta_G_M_o"}
 
 #: Table I of the paper as printed (4 digits).
-TABLE1 = {
-    "delta_G": [[-0.0159, -0.0119], [-0.0119, 0.4197]],
-    "M_inv_abs": [[0.0750, 0.1028], [0.1028, 1.5106]],
-}
-
 LP_SOLVERS = ("CLARABEL", "HIGHS", "SCS")
 SDP_SOLVERS = ("CLARABEL", "SCS")
 # Headroom when rescaling the LP's x so that ξx ≥ 1 holds exactly despite the solver's tolerance; a relative
@@ -239,8 +234,8 @@ def _paper_at(spec: Spec, x) -> tuple[np.ndarray, np.ndarray]:
     """(ΔG, |M⁻¹|) at x with Mo frozen at q2 = π/2, as the paper's Table I reports them."""
     from .bounds import evaluate
 
-    dG = np.asarray(evaluate(spec, "delta_G", x, q2_for_M_o=math.pi / 2), dtype=float)
-    M_inv = np.asarray(evaluate(spec, "M_inv", x, q2_for_M_o=math.pi / 2), dtype=float)
+    dG = np.asarray(evaluate(spec, "delta_G", x, q2_for_M_o=PAPER_Q2_FOR_M_O), dtype=float)
+    M_inv = np.asarray(evaluate(spec, "M_inv", x, q2_for_M_o=PAPER_Q2_FOR_M_O), dtype=float)
     return dG, np.abs(M_inv)
 
 
@@ -266,12 +261,12 @@ def paper_procedure(spec: Spec, paper_bounds: dict, table1: bool = True) -> tupl
     """
     w = np.asarray(paper_bounds["delta_G_norm2"].witness, dtype=float)
     dG, M_inv_abs = _paper_at(spec, w)
-    B = np.abs(dG) @ np.abs(_M_o(spec, math.pi / 2))
+    B = np.abs(dG) @ np.abs(_M_o(spec, PAPER_Q2_FOR_M_O))
     if not table1:
         return B, {}
     d1, d2 = (c * m for c, m in zip(spec.uncertainty.mass, spec.arm.masses, strict=True))
     q_lo, q_hi = spec.uncertainty.q2
-    q_mid = [math.pi / 2] if q_lo < math.pi / 2 < q_hi else []
+    q_mid = [PAPER_Q2_FOR_M_O] if q_lo < PAPER_Q2_FOR_M_O < q_hi else []
     best = None
     for s1 in (1.0, -1.0):
         for s2 in (1.0, -1.0):
@@ -341,13 +336,20 @@ def bound_matrices(spec: Spec, bounds: dict, paper_bounds: dict) -> tuple[dict, 
     return Bs, section
 
 
-def _verdict(xi: dict, bounds: dict) -> tuple[str, str]:
-    """Certified needs feasible gains for the law as deployed: ξ = I − B *and* τI − B nonsingular M-matrices."""
-    for f in ("product", "separated"):
+#: The sound formulations, in the order in which they may decide the verdict.
+DECIDING = ("product", "separated")
+
+
+def _verdict(xi: dict, bounds: dict) -> tuple[str, str, str | None]:
+    """Certified needs feasible gains for the law as deployed: ξ = I − B *and* τI − B nonsingular M-matrices.
+
+    Returns the verdict, its reason and the formulation that decided it (None unless certified).
+    """
+    for f in DECIDING:
         m, m_tau = xi[f]["m_matrix"], xi[f]["tau"]["m_matrix"]
         if m["holds"] is True and m_tau["holds"] is True:
             return "certified", (f"{f}: xi = I - B and tau I - B (tau = {xi[f]['tau']['value']!r}) are nonsingular "
-                                 f"M-matrices ({m['reason']})")
+                                 f"M-matrices ({m['reason']})"), f
     # Refute with what the box attains: τI − lower(product) not an M-matrix means the true sup fails too (the
     # M-matrix property is monotone), and so does every bound above it, separated included.
     lower = np.asarray(bounds[SOUND_BOUND["product"]].lower, dtype=float)
@@ -355,10 +357,10 @@ def _verdict(xi: dict, bounds: dict) -> tuple[str, str]:
         holds, why = m_matrix_test(shifted_identity_minus(lower, t))
         if not holds:
             return "not_certified", (f"product: even the attained lower bounds of sup|dG Mo| (values at the "
-                                     f"stored witnesses) give no M-matrix {label}: {why}")
+                                     f"stored witnesses) give no M-matrix {label}: {why}"), None
     return "undecided", ("no sound formulation certifies both xi and tau I - B and the attained values do not "
                          f"refute: product {xi['product']['m_matrix']['reason']}; "
-                         f"tau: {xi['product']['tau']['m_matrix']['reason']}")
+                         f"tau: {xi['product']['tau']['m_matrix']['reason']}"), None
 
 
 def safe_tau(spec: Spec) -> float:
@@ -370,23 +372,34 @@ def safe_tau(spec: Spec) -> float:
     return tau
 
 
-def _gains_section(spec: Spec, xi: dict, Bs: dict, bounds: dict) -> dict:
+def _gain_entry(B, tau: float, feasible: bool) -> dict:
+    """τI − B, its exact inverse (rounded to nearest) when τI − B is a nonsingular M-matrix, and the flag."""
+    return {"matrix": exact_float(shifted_identity_minus(B, tau)),
+            "inverse": exact_float(exact_inverse(shifted_identity_minus(B, tau))) if feasible else None,
+            "feasible": feasible}
+
+
+def table1_gains(spec: Spec, tau: float) -> dict:
+    """The ``table1`` gain entry: the paper's design exactly as printed, B = |ΔG of Table I|·|Mo(π/2)| and
+    |M⁻¹| of Table I in |φ̂| — what the paper's own runs used. One point of the box, 4 digits: no guarantee."""
+    B = table1_B(_M_o(spec, PAPER_Q2_FOR_M_O))
+    holds, _ = m_matrix_test(shifted_identity_minus(B, tau))
+    return {**_gain_entry(B, tau, holds), "B": B.tolist(), "M_inv_upper": TABLE1["M_inv_abs"]}
+
+
+def _gains_section(spec: Spec, xi: dict, Bs: dict, bounds: dict, decided_by: str | None) -> dict:
     ctl = spec.controller
     tau = safe_tau(spec)
-    formulations = {}
-    for f in FORMULATIONS:
-        feasible = xi[f]["tau"]["m_matrix"]["holds"] is True
-        matrix = xi[f]["tau"]["matrix"]
-        formulations[f] = {"matrix": matrix,
-                           "inverse": exact_float(exact_inverse(shifted_identity_minus(Bs[f], tau)))
-                           if feasible else None,
-                           "feasible": feasible}
+    formulations = {f: _gain_entry(Bs[f], tau, xi[f]["tau"]["m_matrix"]["holds"] is True) for f in FORMULATIONS}
+    if is_paper_design(spec):
+        formulations["table1"] = table1_gains(spec, tau)
     return {
         "tau": float(tau),
         "boundary_layer": float(ctl.delta),
         "slope": float(ctl.tanh_slope),
         "c2": float(spec.uncertainty.mass[1]),
-        "default_formulation": ctl.formulation,
+        "decided_by": decided_by,
+        "default_formulation": ctl.formulation if ctl.formulation is not None else decided_by,
         "M_inv_upper": np.asarray(bounds["M_inv"].upper, dtype=float).tolist(),
         "formulations": formulations,
         "law": ("K = (tau I - B)^-1 |phi_hat|; |phi_hat| = M_inv_upper |dN| + "
@@ -422,12 +435,12 @@ def certify(spec: Spec, bounds: dict, paper_bounds: dict) -> dict:
     Bs, section = bound_matrices(spec, bounds, paper_bounds)
     tau = safe_tau(spec)
     xi = {f: formulation_entry(Bs[f], tau) for f in FORMULATIONS}
-    verdict, reason = _verdict(xi, bounds)
+    verdict, reason, decided_by = _verdict(xi, bounds)
     return {
         "verdict": verdict,
         "verdict_reason": reason,
         "xi": xi,
         "paper_procedure": section,
-        "gains": _gains_section(spec, xi, Bs, bounds),
+        "gains": _gains_section(spec, xi, Bs, bounds, decided_by),
     }
 
