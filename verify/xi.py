@@ -82,8 +82,8 @@ def _solve(problem: cp.Problem, solver: str) -> str:
 
 def _as_array(B) -> np.ndarray:
     B = np.asarray(B, dtype=float)
-    if B.shape != (2, 2) or not np.all(np.isfinite(B)):
-        raise ValueError(f"B must be a finite 2x2 matrix, got {B.tolist()}")
+    if B.ndim != 2 or B.shape[0] != B.shape[1] or not np.all(np.isfinite(B)):
+        raise ValueError(f"B must be a finite square matrix, got {B.tolist()}")
     return B
 
 
@@ -98,7 +98,7 @@ def _lp_candidate(A: np.ndarray, exact_A, refuted: bool) -> tuple[list[float] | 
     """
     statuses = []
     for solver in LP_SOLVERS:
-        x = cp.Variable(2)
+        x = cp.Variable(A.shape[0])
         problem = cp.Problem(cp.Minimize(cp.sum(x)), [A @ x >= 1, x >= 0])
         status = _solve(problem, solver)
         statuses.append(f"{solver}: {status}")
@@ -126,7 +126,7 @@ def m_matrix(B, tau: float = 1.0) -> dict:
 
     Parameters
     ----------
-    B : (2, 2) array_like of float, entrywise ≥ 0
+    B : (n, n) array_like of float, entrywise ≥ 0
         The bound matrix as stored (its floats are the numbers certified).
     tau : float
         1 for ξ itself; τ < 1 for the smoothed law outside the boundary layer.
@@ -147,7 +147,7 @@ def m_matrix(B, tau: float = 1.0) -> dict:
         if not is_m:  # mathematically impossible: an x > 0 with Ax ≥ 1 makes a Z-matrix an M-matrix
             raise AssertionError(f"exact checks disagree on {A.tolist()}: LP certificate passes, {why}")
         return {"holds": True, "x": x, "status": status,
-                "reason": f"x = [{x[0]!r}, {x[1]!r}] > 0 with xi x >= 1, checked exactly"}
+                "reason": f"x = [{', '.join(repr(v) for v in x)}] > 0 with xi x >= 1, checked exactly"}
     if not is_m:
         return {"holds": False, "x": None, "status": status, "reason": f"not an M-matrix: {why}"}
     return {"holds": None, "x": None, "status": status,
@@ -171,7 +171,7 @@ def symmetric_pd(B, tau: float = 1.0) -> dict:
     margin, statuses = None, []
     for solver in SDP_SOLVERS:
         t = cp.Variable()
-        problem = cp.Problem(cp.Maximize(t), [S - t * np.eye(2) >> 0])
+        problem = cp.Problem(cp.Maximize(t), [S - t * np.eye(S.shape[0]) >> 0])
         status = _solve(problem, solver)
         statuses.append(f"{solver}: {status}")
         if status == "optimal" and t.value is not None and math.isfinite(float(t.value)):
@@ -306,12 +306,12 @@ def minimal_gains(xi_tau, phi_hat) -> MinimalGains:
     (relative 1e-6); ``agree`` is False when they do not or when either is missing.
     """
     A = np.asarray(xi_tau, dtype=float)
-    phi = np.abs(np.asarray(phi_hat, dtype=float).reshape(2))
+    phi = np.abs(np.asarray(phi_hat, dtype=float).reshape(A.shape[0]))
     try:
         closed = np.linalg.solve(A, phi)
     except np.linalg.LinAlgError:
         closed = None
-    K = cp.Variable(2)
+    K = cp.Variable(A.shape[0])
     problem = cp.Problem(cp.Minimize(cp.sum(K)), [A @ K >= phi, K >= 0])
     status = "unsolved"
     for solver in LP_SOLVERS:
