@@ -18,7 +18,7 @@ from rich.console import Console
 from reports.content import has_gains
 from reports.data import ReportInputError, load_certificate_file, load_sim
 from verify.cli import OneLineParser
-from verify.spec import SpecError, load_spec, spec_sha256
+from verify.spec import SpecError, load_spec, require_paper_class, spec_sha256
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if out.exists() and not out.is_dir():
             raise ReportInputError(f"--out {out}: exists and is not a directory")
-        spec = load_spec(args.spec)
+        spec = require_paper_class(load_spec(args.spec))
         cert = load_certificate_file(args.cert) if args.cert else None
         if cert is not None and cert["spec_sha256"] != spec_sha256(spec):
             if args.spec:

@@ -15,7 +15,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from verify.cli import OneLineParser
-from verify.spec import SpecError, load_spec
+from verify.spec import SpecError, load_spec, require_paper_class
 
 from .errors import SimError
 from .sweep import Sweep, prepare, run_sweep, write_outputs
@@ -66,7 +66,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     err = Console(stderr=True)
     try:
-        spec = load_spec(args.spec)
+        spec = require_paper_class(load_spec(args.spec))
         setup = prepare(spec, _certificate(spec, args.cert))
     except (SpecError, SimError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -14,7 +14,7 @@ from rich.console import Console
 from rich.table import Table
 
 from .certificate import write_certificate
-from .spec import SpecError, load_spec
+from .spec import SpecError, load_spec, require_paper_class
 
 __all__ = ["OneLineParser", "main", "summary"]
 
@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     err = Console(stderr=True)
     try:
-        spec = load_spec(args.spec)
+        spec = require_paper_class(load_spec(args.spec))
     except SpecError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

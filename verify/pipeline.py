@@ -8,7 +8,7 @@ from collections.abc import Callable
 from . import maxunc, xi
 from .bounds import BOUND_NAMES, box_of, compute_bounds
 from .certificate import SCHEMA_VERSION, seal, software_versions
-from .spec import Spec, spec_sha256, spec_to_dict
+from .spec import Spec, require_paper_class, spec_sha256, spec_to_dict
 
 __all__ = ["PAPER_Q2_FOR_M_O", "assemble", "certify", "paper_bounds"]
 
@@ -61,6 +61,7 @@ def certify(
     progress : callable, optional
         Called with a short message at each stage.
     """
+    require_paper_class(spec)  # SpecError until the n-link engine lands
     say = progress or (lambda _msg: None)
     say("worst-case bounds over the box")
     tol = {"rel_tol": rel_tol, "abs_tol": rel_tol}
