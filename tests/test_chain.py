@@ -29,6 +29,8 @@ def test_paper_basis_is_the_two_masses_with_the_spec_box():
     assert b.names == ("m1", "m2") and b.n == 2 and b.q.shape == (1, 1)
     np.testing.assert_array_equal(b.pi_nominal, [10.0, 1.0])
     np.testing.assert_allclose(b.pi_radius, [2.7, 0.27], rtol=1e-15)
+    from fractions import Fraction  # rounded up: the box covers the real c·m
+    assert all(Fraction(float(r)) >= Fraction(0.27) * Fraction(m) for r, m in zip(b.pi_radius, (10.0, 1.0)))
     # Y_k = M with unit mass k and the other zero, the closed forms of eq (3)
     L1, L2 = PAPER.arm.lengths
     Y = ca.Function("Y", [b.q], list(b.Y))

@@ -39,7 +39,8 @@ class InertiaBasis:
     q: ca.SX                    # (n-1)×1 symbols: the relative angles q2..qn (M does not depend on q1)
     Y: tuple[ca.SX, ...]        # p matrices n×n, each a function of q only
     pi_nominal: np.ndarray      # (p,)
-    pi_radius: np.ndarray       # (p,) ≥ 0: |δπ_k| ≤ pi_radius[k] is the uncertainty box
+    pi_radius: np.ndarray       # (p,) ≥ 0: |δπ_k| ≤ pi_radius[k] is the uncertainty box (rounded up: it covers
+    #                             the real box c_k·π_k)
     names: tuple[str, ...]      # e.g. "m1", "I1", ..., "m_payload"
 
 
@@ -119,15 +120,21 @@ def _terms(arm: Arm) -> tuple:
     return q, q_rel, qd, tuple(Y), tuple(N), tuple(G), tip
 
 
+def _radius(rel, nominal) -> np.ndarray:
+    """|δπ_k| ≤ c_k·π_k as floats rounded upward, so that the box covers the real one."""
+    from .bounds import _product_rounded  # the one rounding rule of the box (imported late: bounds is heavy)
+
+    return np.array([_product_rounded(float(c), float(p))[1] for c, p in zip(rel, nominal)], dtype=float)
+
+
 def _pi(arm: Arm, unc: Uncertainty | None) -> tuple[np.ndarray, np.ndarray]:
-    """Nominal π and its radius (relative uncertainty × nominal), in :func:`parameter_names` order."""
+    """Nominal π and its radius (relative uncertainty × nominal, rounded up), in :func:`parameter_names` order."""
     n = arm.n
     nominal = np.array([*arm.masses, *(k.inertia for k in arm.links), arm.payload.mass], dtype=float)
     if unc is None:
         return nominal, np.zeros_like(nominal)
     inertia = unc.inertia or (0.0,) * n
-    rel = np.array([*unc.mass, *inertia, unc.payload], dtype=float)
-    return nominal, rel * nominal
+    return nominal, _radius([*unc.mass, *inertia, unc.payload], nominal)
 
 
 def _keep(nominal: np.ndarray, radius: np.ndarray, usable) -> list[int]:
@@ -184,8 +191,8 @@ def friction_basis(arm: Arm, uncertainty: Uncertainty | None = None) -> VectorBa
     e = [ca.DM.eye(n)[:, i] for i in range(n)]
     y = [qd[i] * e[i] for i in range(n)] + [ca.sign(qd[i]) * e[i] for i in range(n)]
     nominal = np.array([*(k.viscous for k in arm.links), *(k.coulomb for k in arm.links)], dtype=float)
-    rel = np.array(2 * (uncertainty.friction or (0.0,) * n), dtype=float) if uncertainty is not None else 0.0
-    radius = rel * nominal
+    rel = 2 * (uncertainty.friction or (0.0,) * n) if uncertainty is not None else (0.0,) * (2 * n)
+    radius = _radius(rel, nominal)
     keep = _keep(nominal, radius, lambda k: True)
     names = (*(f"b{i + 1}" for i in range(n)), *(f"fc{i + 1}" for i in range(n)))
     return VectorBasis(n=n, x=qd, y=tuple(ca.SX(y[k]) for k in keep), pi_nominal=nominal[keep],
