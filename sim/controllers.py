@@ -95,7 +95,7 @@ def proposed_law(spec: Spec, model: ArmModel, gains: GainLaw) -> ControlLaw:
     u = ca.mtimes(model.M_o(q), V) + model.N_o(q, qd)
     return ControlLaw("proposed", LAWS["proposed"], _function("proposed", args, u, K, s),
                       {"formulation": gains.formulation, "inverse": gains.inverse.tolist(),
-                       "M_inv_upper": gains.M_inv_upper.tolist(), "c2": gains.c2, "tau": gains.tau})
+                       "M_inv_upper": gains.M_inv_upper.tolist(), "tau": gains.tau})
 
 
 def componentwise_law(spec: Spec, U) -> ControlLaw:

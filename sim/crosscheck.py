@@ -111,7 +111,8 @@ class NumpyLoop:
         s = (qd - rd) + self.lam * (q - r)
         if self.controller == "proposed":
             g = self.gains
-            dN = g.c2 * self.nominal[1] * np.abs(coriolis(self.lengths, q[1], qd, (0.0, 1.0)))
+            c2 = self.spec.uncertainty.mass[1]  # from the spec: independent of the gain law's own |w|⁺
+            dN = c2 * self.nominal[1] * np.abs(coriolis(self.lengths, q[1], qd, (0.0, 1.0)))
             phi = g.M_inv_upper @ dN + self.lam * (np.abs(qd) + np.abs(rd)) + np.abs(rdd) + self.eta
             K = g.inverse @ phi
             V = -K * np.tanh(self.slope * s)
