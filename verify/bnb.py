@@ -1,0 +1,397 @@
+"""One vectorised pool of boxes: sound uppers, attained lowers and the proving partition of all four matrices.
+
+:func:`bound_basis` bounds, over q ∈ Q (q2..qn) and every δπ of the parameter box of an inertia basis, the
+entrywise sup of |M⁻¹|, |ΔG|, |ΔG·Mo| and |ΔG|·|Mo| (:data:`verify.enclose.QUANTITIES`):
+
+* every box of the pool carries the enclosure of *every* entry of the four matrices (:func:`verify.enclose.enclose`);
+  the upper bound of an entry is the largest of its box uppers, so it is sound as long as the boxes cover
+  Q × Π — which they do by construction (the pool starts with the whole box and only ever replaces a box by its
+  two halves);
+* each round bisects the boxes that decide the current maximum of an entry that is still open (upper above
+  lower·(1 + rel_tol)), then the boxes with the largest relative excess, up to ``batch`` per round;
+* the split dimension is the one with the largest score: q_i by width/π; δπ_k (when ``split_parameters``) by
+  its share of Ē_c on the box times its relative width. Splitting δπ is what makes the bounds converge: the
+  linear forms are exact in δπ only to first order (the remainder S_c is O(r²)); with ``split_parameters=False``
+  only q is split, as the first design of issue 9 had it, and the gap then stalls at the size of the remainder;
+* lower bounds are values at witness points (q, δπ) in the real box: the centre of each new box with the
+  first-order worst parameter vertex of each entry (δπ_k = ±Δπ_k with the sign of ∂F_ij/∂π_k = −(M⁻¹Y_kM⁻¹W)_ij),
+  refined by a bounded quasi-Newton search (scipy L-BFGS-B); the stored ``lower`` is the lower end of the
+  python-flint ``arb`` ball of |F_ij| at the witness (:func:`verify.enclose.arb_values`), so lower ≤ sup holds
+  rigorously;
+* an entry is ``closed`` when upper ≤ lower·(1 + rel_tol) or upper − lower ≤ abs_tol·(largest lower of its
+  matrix) — the second for entries whose sup is zero or tiny (e.g. identically zero ones, which intervals
+  cannot prove zero) — and ``budget`` when the pool reached ``max_boxes`` first.
+
+The final partition (:class:`Partition`) is kept: a checker can re-prove every upper bound from it (each box's
+enclosures, the union of the boxes = Q × Π) without re-running the search.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+
+from .bounds import MatrixBound, ScalarBound
+from .enclose import QUANTITIES, arb_values, basis_values, enclose, point_values
+
+__all__ = ["Partition", "EngineResult", "bound_basis", "decides", "default_rel_tol"]
+
+
+def default_rel_tol(n: int) -> float:
+    """Issue 9's default relative tolerance: 1e-6 for two links, 1e-3 beyond."""
+    return 1e-6 if n == 2 else 1e-3
+
+
+@dataclass
+class Partition:
+    """The boxes that prove the uppers: q box [qlo, qhi], δπ box [plo, phi], and per box each matrix's upper."""
+
+    qlo: np.ndarray  # (B, n-1)
+    qhi: np.ndarray
+    plo: np.ndarray  # (B, p)
+    phi: np.ndarray
+    upper: dict[str, np.ndarray]  # name -> (B, n, n)
+    rho: np.ndarray  # (B,) proved bound of ρ(Ē_c) per box
+
+    def __len__(self) -> int:
+        return self.qlo.shape[0]
+
+    def to_json(self) -> dict:
+        """JSON-able data: boxes as [lo, hi] floats per dimension, enclosures as upper floats."""
+        return {
+            "q": np.stack([self.qlo, self.qhi], axis=-1).tolist(),
+            "delta_pi": np.stack([self.plo, self.phi], axis=-1).tolist(),
+            "upper": {k: v.tolist() for k, v in self.upper.items()},
+            "rho": self.rho.tolist(),
+        }
+
+
+@dataclass
+class EngineResult:
+    """Bounds of the four matrices (witness = (q2..qn, δπ)), the proving partition and what it cost."""
+
+    bounds: dict[str, MatrixBound]
+    partition: Partition
+    evaluated: int
+    seconds: float
+    rel_tol: float
+
+    @property
+    def boxes(self) -> int:
+        return len(self.partition)
+
+    @property
+    def rho_bound(self) -> float:
+        """Largest proved bound of ρ(Ē) over the partition (inf: some box not proved)."""
+        return float(np.max(self.partition.rho))
+
+    def largest_gap(self) -> float:
+        """Largest relative gap (upper − lower)/upper over the entries that are not (nearly) zero."""
+        worst = 0.0
+        for b in self.bounds.values():
+            up, lo = b.upper, b.lower
+            big = lo > 1e-6 * np.max(lo)
+            if np.any(big & ~np.isfinite(up)):
+                return np.inf
+            if np.any(big):
+                worst = max(worst, float(np.max((up[big] - lo[big]) / up[big])))
+        return worst
+
+    def to_json(self) -> dict:
+        return {**{k: b.to_json() for k, b in self.bounds.items()}, "partition": self.partition.to_json()}
+
+
+def decides(B: np.ndarray, x: np.ndarray) -> bool:
+    """True if (I − B)x > 0 holds exactly for the float matrix B and vector x (decide, then tighten).
+
+    The check is in exact rationals (every float is one), so a caller may stop refining B as soon as this
+    holds for the LP's x: the M-matrix certificate of ξ is then already proved.
+    """
+    B = np.asarray(B, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if not (np.all(np.isfinite(B)) and np.all(np.isfinite(x))):
+        return False
+    fx = [Fraction(v) for v in x]
+    for i in range(B.shape[0]):
+        s = fx[i] - sum(Fraction(B[i, j]) * fx[j] for j in range(B.shape[1]))
+        if s <= 0:
+            return False
+    return True
+
+
+# --------------------------------------------------------------------------------------------------------------
+# witnesses
+# --------------------------------------------------------------------------------------------------------------
+def _flat(values: dict[str, np.ndarray]) -> np.ndarray:
+    """dict of (..., n, n) -> (..., 4n²), quantity-major, row-major entries."""
+    return np.concatenate([values[k].reshape(values[k].shape[:-2] + (-1,)) for k in QUANTITIES], axis=-1)
+
+
+class _Witnesses:
+    """Best points found so far per entry, with their float values."""
+
+    def __init__(self, basis, E: int):
+        self.basis = basis
+        self.value = np.full(E, -np.inf)
+        d, p = int(basis.q.numel()), len(basis.Y)
+        self.q = np.zeros((E, d))
+        self.dpi = np.zeros((E, p))
+
+    def offer(self, q: np.ndarray, dpi: np.ndarray, Yq: np.ndarray | None = None) -> None:
+        """Evaluate all quantities at points (q, δπ) of shape (N, d), (N, p) and keep the best per entry."""
+        if q.shape[0] == 0:
+            return
+        with np.errstate(all="ignore"):
+            try:
+                v = np.abs(_flat(point_values(self.basis, q, dpi, Yq)))
+            except np.linalg.LinAlgError:
+                return
+        v = np.where(np.isfinite(v), v, -np.inf)
+        j = np.argmax(v, axis=0)
+        best = v[j, np.arange(v.shape[1])]
+        better = best > self.value
+        self.value[better] = best[better]
+        self.q[better] = q[j[better]]
+        self.dpi[better] = dpi[j[better]]
+
+    def candidates(self, q: np.ndarray, plo: np.ndarray, phi: np.ndarray) -> None:
+        """Offer, at each q (N, d), the sub-box centre and the first-order worst vertices of the whole box."""
+        basis = self.basis
+        dpi_max = np.asarray(basis.pi_radius, dtype=float)
+        Yq = basis_values(basis, q)  # (N, p, n, n)
+        c = np.clip(0.5 * plo + 0.5 * phi, -dpi_max, dpi_max)
+        self.offer(q, c, Yq)
+        pi0 = np.asarray(basis.pi_nominal, dtype=float)
+        with np.errstate(all="ignore"):
+            try:
+                G = np.linalg.inv(np.einsum("k,bkij->bij", pi0, Yq))
+            except np.linalg.LinAlgError:
+                return
+        Mo = np.einsum("k,bkij->bij", pi0, Yq)
+        A = G[:, None] @ Yq  # (N, p, n, n)
+        AG = A @ G[:, None]
+        AGMo = AG @ Mo[:, None]
+        N, p, n = Yq.shape[0], Yq.shape[1], basis.n
+        # ∂M⁻¹/∂π_k = −A_k G at δπ = 0: the first-order maximiser of |G_ij − Σ δπ_k (A_k G)_ij| takes
+        # δπ_k = −sign(G_ij)·sign((A_k G)_ij)·Δπ_k; for ΔG (and |ΔG||Mo|) and ΔG·Mo, F(0) = 0, so both signs.
+        sM = -np.sign(G)[:, None] * np.sign(AG)  # (N, p, n, n)
+        verts = [sM, np.sign(AG), -np.sign(AG), np.sign(AGMo), -np.sign(AGMo)]
+        for s in verts:
+            s = np.where(s == 0, 1.0, s).reshape(N, p, n * n)
+            pts = np.moveaxis(s, 2, 1) * dpi_max  # (N, n², p)
+            self.offer(np.repeat(q, n * n, axis=0), pts.reshape(-1, p), np.repeat(Yq, n * n, axis=0))
+
+    def polish(self, entries: np.ndarray, qlo: np.ndarray, qhi: np.ndarray, maxiter: int = 40) -> None:
+        """L-BFGS-B from each entry's witness, maximising |F_e| over Q × Π (numeric gradients)."""
+        from scipy.optimize import minimize
+
+        basis = self.basis
+        d = qlo.size
+        dpi_max = np.asarray(basis.pi_radius, dtype=float)
+        bounds = [(float(a), float(b)) for a, b in zip(qlo, qhi)] + [(-float(r), float(r)) for r in dpi_max]
+        lo_b = np.array([b[0] for b in bounds])
+        hi_b = np.array([b[1] for b in bounds])
+
+        for e in entries:
+            def f(z, e=e):
+                with np.errstate(all="ignore"):
+                    try:
+                        v = _flat(point_values(basis, z[None, :d], z[None, d:]))[0, e]
+                    except np.linalg.LinAlgError:
+                        return 0.0
+                return -abs(v) if np.isfinite(v) else 0.0
+
+            z0 = np.concatenate([self.q[e], self.dpi[e]])
+            scale = np.maximum(abs(f(z0)), 1e-300)
+            try:
+                res = minimize(lambda z, s=scale: f(z) / s, z0, method="L-BFGS-B", bounds=bounds,
+                               options={"maxiter": maxiter})
+            except (ValueError, FloatingPointError):
+                continue
+            z = np.clip(res.x, lo_b, hi_b)  # inside the real box, whatever the optimiser's status
+            self.offer(z[None, :d], z[None, d:])
+
+
+# --------------------------------------------------------------------------------------------------------------
+# the pool
+# --------------------------------------------------------------------------------------------------------------
+def _rigorous_lower(basis, q: np.ndarray, dpi: np.ndarray, e_list) -> dict[int, float]:
+    """Lower end of |F_e| at (q, δπ) in arb, rounded down to a float (0 where arb cannot decide)."""
+    vals = arb_values(basis, q, dpi)
+    n = basis.n
+    out = {}
+    for e in e_list:
+        name = QUANTITIES[e // (n * n)]
+        i, j = divmod(e % (n * n), n)
+        ball = vals[name][i][j]
+        lo = abs(ball).lower() if ball.is_finite() else None
+        v = float(lo) if lo is not None else 0.0
+        out[e] = max(float(np.nextafter(v, -np.inf)), 0.0)
+    return out
+
+
+def bound_basis(
+    basis,
+    qlo,
+    qhi,
+    *,
+    rel_tol: float | None = None,
+    abs_tol: float = 1e-6,
+    max_boxes: int = 20000,
+    batch: int = 256,
+    split_parameters: bool = True,
+    polish: bool = True,
+    stop: Callable[[dict[str, np.ndarray]], bool] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> EngineResult:
+    """Bounds of the four matrices of an inertia basis over Q × Π, with the proving partition.
+
+    Parameters
+    ----------
+    basis : InertiaBasis
+        ``n``, ``q`` (q2..qn symbols), ``Y``, ``pi_nominal``, ``pi_radius``.
+    qlo, qhi : array_like (n-1,)
+        The box Q of q2..qn.
+    rel_tol : float, optional
+        Relative target gap; :func:`default_rel_tol` by default.
+    abs_tol : float
+        Absolute target for entries whose sup is (nearly) zero, relative to the largest entry of the matrix.
+    max_boxes : int
+        Budget: the pool stops growing at this many boxes (status ``budget`` for entries still open).
+    batch : int
+        Boxes bisected per round (each round is one vectorised enclosure of 2·batch boxes).
+    split_parameters : bool
+        Also bisect the parameter box (needed for gaps below the size of the second-order remainder).
+    polish : bool
+        Refine witnesses with L-BFGS-B.
+    stop : callable, optional
+        Called each round with the current uppers {name: (n, n)}; returning True stops refining (decide, then
+        tighten: e.g. ``lambda U: decides(U["delta_G_M_o"], x)``).
+    progress : callable, optional
+        Called with a short message each round.
+    """
+    t0 = time.perf_counter()
+    n, p = basis.n, len(basis.Y)
+    E = 4 * n * n
+    rel = default_rel_tol(n) if rel_tol is None else rel_tol
+    qlo = np.atleast_1d(np.asarray(qlo, dtype=float))
+    qhi = np.atleast_1d(np.asarray(qhi, dtype=float))
+    d = qlo.size
+    dpi = np.asarray(basis.pi_radius, dtype=float)
+
+    BQlo, BQhi = qlo[None].copy(), qhi[None].copy()
+    BPlo, BPhi = -dpi[None].copy(), dpi[None].copy()
+    enc = enclose(basis, BQlo, BQhi, BPlo, BPhi)
+    U = _flat(enc.upper)  # (B, E)
+    rho, W = enc.rho, enc.weight
+    # Each δπ_k's share of Ē, at the centre of Q (finite even where the root box is not yet proved).
+    qc = 0.5 * qlo + 0.5 * qhi
+    w0 = enclose(basis, qc[None], qc[None], BPlo, BPhi, direct=False, mean_value=False).weight[0]
+    w0 = np.where(np.isfinite(w0), w0, 0.0)
+    importance = w0 / max(float(np.max(w0)), 1e-300)
+    evaluated = 1
+
+    wit = _Witnesses(basis, E)
+    # Start points: a grid of q with the first-order worst vertices, then the local search.
+    k = max(2, int(round(64 ** (1.0 / d))))
+    grid = np.stack(np.meshgrid(*[np.linspace(a, b, k) for a, b in zip(qlo, qhi)], indexing="ij"), -1).reshape(-1, d)
+    wit.candidates(grid, np.broadcast_to(-dpi, (grid.shape[0], p)), np.broadcast_to(dpi, (grid.shape[0], p)))
+    if polish:
+        wit.polish(np.arange(E), qlo, qhi)
+
+    def thresholds(lower):
+        per = lower.reshape(4, n * n)
+        scale = abs_tol * np.maximum(per.max(axis=1), 0.0)
+        return np.maximum(lower * (1 + rel), lower + np.repeat(scale, n * n))
+
+    rounds = 0
+    while True:
+        up = U.max(axis=0)
+        thr = thresholds(wit.value)
+        open_e = up > thr
+        if progress:
+            progress(f"round {rounds}: {U.shape[0]} boxes, {int(open_e.sum())} open entries")
+        if not np.any(open_e) or U.shape[0] >= max_boxes:
+            break
+        if stop is not None and stop({name: up.reshape(4, n, n)[i] for i, name in enumerate(QUANTITIES)}):
+            break
+        rounds += 1
+        Uo = U[:, open_e]
+        # Priority: the excess over the threshold relative to the size of the entry's matrix, so that an entry
+        # whose sup is zero (threshold ≈ 0) does not spread the splits uniformly over the whole box.
+        scale = np.repeat(np.maximum(wit.value.reshape(4, n * n).max(axis=1), 1e-300), n * n)[open_e]
+        excess = np.max(np.where(np.isfinite(Uo), (Uo - thr[open_e]) / scale, np.inf), axis=1)
+        room = min(batch, max_boxes - U.shape[0])
+        deciding = np.unique(np.argmax(Uo, axis=0))
+        order = np.argsort(-excess)
+        order = order[excess[order] > 0.0]
+        chosen = np.concatenate([deciding, order[~np.isin(order, deciding)]])[:max(room, len(deciding))]
+        chosen = chosen[:max(1, room)]
+        # The split dimension: q_i by width/π; δπ_k by its share of Ē times its relative width.
+        qs = (BQhi[chosen] - BQlo[chosen]) / np.pi
+        if split_parameters:
+            ps = (BPhi[chosen] - BPlo[chosen]) / (2 * np.where(dpi > 0, dpi, 1.0)) * importance
+            # A box not yet proved (some upper infinite) is split in q: its trouble is the width of Q.
+            proved = np.all(np.isfinite(U[chosen]), axis=1)
+            ps = np.where((dpi > 0) & proved[:, None], ps, 0.0)
+            scores = np.hstack([qs, ps])
+        else:
+            scores = qs
+        dim = np.argmax(scores, axis=1)
+        lo_all = np.hstack([BQlo[chosen], BPlo[chosen]])
+        hi_all = np.hstack([BQhi[chosen], BPhi[chosen]])
+        rows = np.arange(chosen.size)
+        cut = 0.5 * lo_all[rows, dim] + 0.5 * hi_all[rows, dim]
+        a_hi, b_lo = hi_all.copy(), lo_all.copy()
+        a_hi[rows, dim] = cut
+        b_lo[rows, dim] = cut
+        clo = np.vstack([lo_all, b_lo])
+        chi = np.vstack([a_hi, hi_all])
+        keep = np.ones(U.shape[0], dtype=bool)
+        keep[chosen] = False
+        enc = enclose(basis, clo[:, :d], chi[:, :d], clo[:, d:], chi[:, d:])
+        evaluated += clo.shape[0]
+        BQlo = np.vstack([BQlo[keep], clo[:, :d]])
+        BQhi = np.vstack([BQhi[keep], chi[:, :d]])
+        BPlo = np.vstack([BPlo[keep], clo[:, d:]])
+        BPhi = np.vstack([BPhi[keep], chi[:, d:]])
+        U = np.vstack([U[keep], _flat(enc.upper)])
+        rho = np.concatenate([rho[keep], enc.rho])
+        W = np.vstack([W[keep], enc.weight])
+        wit.candidates(0.5 * clo[:, :d] + 0.5 * chi[:, :d], clo[:, d:], chi[:, d:])
+
+    up = U.max(axis=0)
+    open_e = up > thresholds(wit.value)
+    if polish and np.any(open_e):
+        wit.polish(np.flatnonzero(open_e), qlo, qhi, maxiter=80)
+
+    # Rigorous lowers at the witnesses (one arb evaluation per distinct point).
+    lower = np.zeros(E)
+    points: dict[bytes, list[int]] = {}
+    for e in range(E):
+        key = np.concatenate([wit.q[e], wit.dpi[e]]).tobytes()
+        points.setdefault(key, []).append(e)
+    for es in points.values():
+        for e, v in _rigorous_lower(basis, wit.q[es[0]], wit.dpi[es[0]], es).items():
+            lower[e] = v
+    closed = up <= thresholds(lower)
+
+    bounds = {}
+    for qi, name in enumerate(QUANTITIES):
+        rows_ = []
+        for i in range(n):
+            row = []
+            for j in range(n):
+                e = qi * n * n + i * n + j
+                row.append(ScalarBound(float(up[e]), float(lower[e]), np.concatenate([wit.q[e], wit.dpi[e]]),
+                                       "closed" if closed[e] else "budget", int(U.shape[0])))
+            rows_.append(tuple(row))
+        bounds[name] = MatrixBound(tuple(rows_))
+    part = Partition(BQlo, BQhi, BPlo, BPhi,
+                     {name: U[:, i * n * n:(i + 1) * n * n].reshape(-1, n, n) for i, name in enumerate(QUANTITIES)},
+                     rho)
+    return EngineResult(bounds, part, evaluated, time.perf_counter() - t0, rel)

@@ -1,0 +1,665 @@
+"""Matrix-level enclosures on boxes of q for a mass matrix linear in its inertial parameters.
+
+The arm is given as an *inertia basis* (``n``, symbols ``q`` = q2..qn, matrices ``Y_k(q)``, ``pi_nominal`` π0,
+``pi_radius`` Δπ): M(q; π) = Σ_k π_k Y_k(q), the nominal Mo(q) = Σ_k π0_k Y_k(q), δM = Σ_k δπ_k Y_k with
+|δπ_k| ≤ Δπ_k, G = Mo⁻¹. For a batch of boxes Q of q (arrays ``(B, n-1)``), :func:`enclose` returns sound upper
+bounds, for every real q ∈ Q and every real δπ in the parameter box, of the entrywise absolute values of
+
+* ``M_inv`` = M⁻¹,  ``delta_G`` = ΔG = M⁻¹ − Mo⁻¹,  ``delta_G_M_o`` = ΔG·Mo = −M⁻¹δM,
+* ``abs_delta_G_abs_M_o`` = |ΔG|·|Mo|,
+
+(the four matrices of the certificate), without splitting the parameter box. The derivation, with
+E = Mo⁻¹δM = Σ_k δπ_k A_k, A_k = G·Y_k, and Ē ≥ |E| entrywise over Q × Π:
+
+1. **E by linearity.** E is linear in δπ and the box is symmetric, so sup_δπ |E_ij(q)| = Σ_k Δπ_k |(A_k)_ij(q)|
+   exactly; over Q, Ē = Σ_k Δπ_k·upper|A_k(Q)|.
+2. **ρ(Ē) < 1, proved.** x = (I − Ē)⁻¹1 is computed in floats; if x > 0 and Ēx ≤ θx with θ < 1 (Ēx rounded
+   upwards), then ρ(Ē) ≤ θ < 1 by the Collatz–Wielandt bound, so I − Ē is a nonsingular M-matrix,
+   N = (I − Ē)⁻¹ = Σ_m Ē^m ≥ 0, and ρ(E) ≤ ρ(|E|) ≤ ρ(Ē) < 1 so I + E is invertible with
+   |(I + E)⁻¹| ≤ Σ_m |E|^m ≤ N. A box where this fails gets infinite bounds (undecided, to be split).
+3. **Upper bounds of N·b** for b ≥ 0 (:func:`neumann_upper`): a float solve y, shifted up by a multiple of x,
+   is accepted when y − Ēy ≥ b holds with directed rounding, because then (I − Ē)y = b + s with s ≥ 0 and
+   y = Nb + Ns ≥ Nb. Otherwise b ≤ c·x with c = max b_i/x_i gives Nb ≤ c·x/(1 − θ).
+4. **The quantities.** With (I + E)⁻¹ = I − E + E²(I + E)⁻¹ and S ≥ N·Ē² ≥ |E²(I + E)⁻¹|:
+
+   * ΔG·Mo = −(I + E)⁻¹E = −E + E²(I + E)⁻¹  ⇒  |ΔG·Mo| ≤ Ē + S  (= NĒ, the textbook (I − Ē)⁻¹Ē);
+   * ΔG = −(I + E)⁻¹E·G = −EG + E²(I + E)⁻¹G  ⇒  |ΔG| ≤ L + S·|G|, where L_ij = Σ_k Δπ_k |(A_k G)_ij| is the
+     exact sup over δπ of the linear term (tighter than NĒ|G|, which bounds the linear term by Ē|G|);
+   * M⁻¹ = G + ΔG  ⇒  |M⁻¹| ≤ |G| + L + S·|G|  (tighter than N|G|);
+   * |ΔG|·|Mo| ≤ upper|ΔG| · upper|Mo|.
+
+   Over a box Q, every q-dependent factor (G, A_k, A_k G, Mo) is an interval enclosure over Q.
+5. **Direct forms** (:func:`direct_forms`): the set M(Q × Π) = Mo(Q) + Σ_k [−Δπ_k, Δπ_k]·Y_k(Q) is
+   inverted by :func:`inverse_enclosure` (as a mean-value set), giving |M⁻¹| ≤ upper|[M]⁻¹|,
+   |ΔG| ≤ upper|[M]⁻¹·[δM]·G| and |ΔG·Mo| ≤ upper|[M]⁻¹·[δM]|. Both forms are sound; :func:`enclose` keeps
+   the entrywise minimum.
+
+Interval matrices are pairs ``(lo, hi)`` of float arrays ``(..., n, m)``. Every sum and product of floats is
+rounded outwards with ``nextafter`` (IEEE 754 operations are correctly rounded, so one ulp outward encloses the
+real result); the q-dependent entries come from walking the CasADi graph of ``Y_k`` with
+:class:`verify.interval.NumpyIntervals`. The graph of ``Y_k`` with its float constants is the model: constants
+CasADi folded in floating point are part of its definition.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .graph import Program
+from .interval import NumpyIntervals
+
+__all__ = [
+    "QUANTITIES",
+    "Enclosure",
+    "basis_functions",
+    "basis_intervals",
+    "basis_values",
+    "imatmul",
+    "umatmul",
+    "inverse_enclosure",
+    "neumann_upper",
+    "enclose",
+    "direct_forms",
+    "basis_jacobian_intervals",
+    "parameter_centre",
+    "point_values",
+    "arb_values",
+]
+
+QUANTITIES = ("M_inv", "delta_G", "delta_G_M_o", "abs_delta_G_abs_M_o")
+_INF = np.inf
+_IA = NumpyIntervals()
+
+
+def _down(x):
+    return np.nextafter(x, -_INF)
+
+
+def _up(x):
+    return np.nextafter(x, _INF)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# the basis: float and interval evaluation of Y_k(q)
+# --------------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Functions:
+    n: int
+    p: int
+    d: int
+    float_fn: ca.Function  # q -> (p·n², 1), each Y_k column-major
+    program: Program
+    jac_program: Program  # q -> (p·n², d): ∂Y_k/∂q_i
+
+
+_CACHE: dict[int, tuple[object, _Functions]] = {}
+
+
+def basis_functions(basis) -> _Functions:
+    """The CasADi Function and decoded program of the stacked Y_k, built once per basis object.
+
+    Keyed by ``id`` (SX and arrays are not hashable); the cache holds the basis so that the id stays its own.
+    """
+    hit = _CACHE.get(id(basis))
+    if hit is not None and hit[0] is basis:
+        return hit[1]
+    n, p = basis.n, len(basis.Y)
+    out = ca.vertcat(*[ca.vec(ca.densify(ca.SX(Y))) for Y in basis.Y])
+    f = ca.Function("Y_basis", [basis.q], [out])
+    J = ca.Function("Y_basis_q", [basis.q], [ca.densify(ca.jacobian(out, basis.q))])
+    fns = _Functions(n, p, int(basis.q.numel()), f, Program(f), Program(J))
+    if len(_CACHE) > 32:
+        _CACHE.clear()
+    _CACHE[id(basis)] = (basis, fns)
+    return fns
+
+
+def _unstack(v: np.ndarray, p: int, n: int) -> np.ndarray:
+    """(p·n², B) column-major stack -> (B, p, n, n)."""
+    return np.ascontiguousarray(np.moveaxis(v.reshape(p, n, n, -1), -1, 0).swapaxes(-1, -2))
+
+
+def basis_values(basis, q: np.ndarray) -> np.ndarray:
+    """Float Y_k at points ``q`` (B, n-1) -> (B, p, n, n)."""
+    f = basis_functions(basis)
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    v = np.array(f.float_fn.map(q.shape[0])(q.T))
+    return _unstack(v, f.p, f.n)
+
+
+def basis_intervals(basis, qlo: np.ndarray, qhi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sound enclosures of Y_k over boxes [qlo, qhi] (B, n-1) -> lo, hi of shape (B, p, n, n)."""
+    f = basis_functions(basis)
+    B = qlo.shape[0]
+    out = _IA.walk(f.program, [[(qlo[:, i], qhi[:, i]) for i in range(f.d)]])[0]
+    lo = np.array([np.broadcast_to(o[0], (B,)) for o in out])
+    hi = np.array([np.broadcast_to(o[1], (B,)) for o in out])
+    return _unstack(lo, f.p, f.n), _unstack(hi, f.p, f.n)
+
+
+def basis_jacobian_intervals(basis, qlo: np.ndarray, qhi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sound enclosures of ∂Y_k/∂q_i over boxes (B, n-1) -> lo, hi of shape (B, n-1, p, n, n)."""
+    f = basis_functions(basis)
+    B = qlo.shape[0]
+    out = _IA.walk(f.jac_program, [[(qlo[:, i], qhi[:, i]) for i in range(f.d)]])[0]
+    lo = np.array([np.broadcast_to(o[0], (B,)) for o in out]).reshape(f.d, -1, B)  # column-major: [i][row]
+    hi = np.array([np.broadcast_to(o[1], (B,)) for o in out]).reshape(f.d, -1, B)
+    lo = np.stack([_unstack(lo[i], f.p, f.n) for i in range(f.d)], axis=1)
+    hi = np.stack([_unstack(hi[i], f.p, f.n) for i in range(f.d)], axis=1)
+    return lo, hi
+
+
+# --------------------------------------------------------------------------------------------------------------
+# interval matrix arithmetic, outward rounded
+# --------------------------------------------------------------------------------------------------------------
+def _sum_out(lo: np.ndarray, hi: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sum along ``axis`` with every addition rounded outwards."""
+    lo, hi = np.moveaxis(lo, axis, 0), np.moveaxis(hi, axis, 0)
+    slo, shi = lo[0], hi[0]
+    for k in range(1, lo.shape[0]):
+        slo, shi = _down(slo + lo[k]), _up(shi + hi[k])
+    return slo, shi
+
+
+def _clean(lo, hi):
+    """NaN ends (from 0·inf or inf − inf) become the whole line."""
+    return np.where(np.isnan(lo), -_INF, lo), np.where(np.isnan(hi), _INF, hi)
+
+
+def imatmul(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Enclosure of {A·B : A ∈ [a], B ∈ [b]} for interval matrices (..., n, m) and (..., m, r)."""
+    a0, a1 = a[0][..., :, :, None], a[1][..., :, :, None]
+    b0, b1 = b[0][..., None, :, :], b[1][..., None, :, :]
+    with np.errstate(invalid="ignore", over="ignore"):
+        p = (a0 * b0, a0 * b1, a1 * b0, a1 * b1)
+        lo = _down(np.minimum(np.minimum(p[0], p[1]), np.minimum(p[2], p[3])))
+        hi = _up(np.maximum(np.maximum(p[0], p[1]), np.maximum(p[2], p[3])))
+        lo, hi = _clean(lo, hi)
+        return _clean(*_sum_out(lo, hi, -2))
+
+
+def umatmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Upper bound of A·B for entrywise non-negative float matrices (..., n, m) and (..., m, r)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        p = _up(a[..., :, :, None] * b[..., None, :, :])
+        s = p[..., 0, :]
+        for k in range(1, p.shape[-2]):
+            s = _up(s + p[..., k, :])
+    return np.where(np.isnan(s), _INF, s)
+
+
+def _abs_upper(iv) -> np.ndarray:
+    return np.maximum(np.abs(iv[0]), np.abs(iv[1]))
+
+
+def _weighted_sum(w: np.ndarray, lo: np.ndarray, hi: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """Enclosure of Σ_k w_k X_k along ``axis`` for exact float weights w ≥ 0 (point intervals)."""
+    shape = [1] * lo.ndim
+    shape[axis] = -1
+    w = w.reshape(shape)
+    return _sum_out(_down(w * lo), _up(w * hi), axis)
+
+
+def _wsum_upper(w: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """Upper bound of Σ_k w_k X_k over axis 1 for exact float weights w ≥ 0 and X ≥ 0 (B, p, ...)."""
+    return _weighted_sum(w, X, X, 1)[1]
+
+
+def _eye(n: int) -> np.ndarray:
+    return np.eye(n)
+
+
+def inverse_enclosure(A: tuple[np.ndarray, np.ndarray], iterations: int = 2, parts=()):
+    """Enclosure of the inverses of every matrix in [A] + Σ_t [D_t]·[−ρ_t, ρ_t] (batches (B, n, n)), by Krawczyk.
+
+    With C ≈ mid(A)⁻¹ (floats) and R = I − C·M for a matrix M of the set: M⁻¹ = C + R·M⁻¹, so
+    |M⁻¹ − C| ≤ R̄|M⁻¹| ≤ R̄(|C| + |M⁻¹ − C|), i.e. |M⁻¹ − C| ≤ (I − R̄)⁻¹R̄|C| when ρ(R̄) < 1 (which also proves
+    every M of the set nonsingular: C·M = I − R). The start C ± that bound is then narrowed by the Krawczyk
+    step X ← (C + [R]·X) ∩ X, ``iterations`` times.
+
+    ``parts`` is how a *mean-value* set is given: [A] the enclosure at the expansion point, and
+    M − A ∈ Σ_t [D_t]·[−ρ_t, ρ_t] with [D_t] an enclosure of a derivative (or of a parameter direction) and
+    ρ_t (B,) the radius. Then R ∈ I − C[A] − Σ_t (C·[D_t])·[−ρ_t, ρ_t]: multiplying C into each D_t *before*
+    widening keeps the cancellation in C·D_t, which the plain interval matrix [A + ΣD_tρ_t] loses (by a factor
+    up to the condition number of A).
+
+    Returns
+    -------
+    lo, hi : (B, n, n)
+        The enclosure (±inf where not proved).
+    ok : (B,) bool
+        Where the enclosure is proved.
+    """
+    lo, hi = A
+    B, n, _ = lo.shape
+    mid = 0.5 * lo + 0.5 * hi
+    with np.errstate(all="ignore"):
+        finite = np.all(np.isfinite(mid), axis=(1, 2))
+        C = np.zeros_like(mid)
+        try:
+            C[finite] = np.linalg.inv(mid[finite])
+        except np.linalg.LinAlgError:  # some midpoint singular: invert one by one
+            for b in np.flatnonzero(finite):
+                try:
+                    C[b] = np.linalg.inv(mid[b])
+                except np.linalg.LinAlgError:
+                    finite[b] = False
+        CA = imatmul((C, C), (lo, hi))
+        I = _eye(n)
+        R = (_down(I - CA[1]), _up(I - CA[0]))
+        for D, rho in parts:
+            CD = imatmul((C, C), D)
+            t = _imul(CD, (-rho[:, None, None], rho[:, None, None]))
+            R = (_down(R[0] - t[1]), _up(R[1] - t[0]))
+        Rbar = _abs_upper(R)
+        Dn, ok, _ = neumann_upper(Rbar, np.abs(C))
+        # Dn ≥ (I − R̄)⁻¹ |C| = |C| + (I − R̄)⁻¹R̄|C|: the radius bound is Dn − |C|, rounded upwards.
+        rad = _up(Dn - np.abs(C))
+        ok &= finite & np.all(np.isfinite(rad), axis=(1, 2))
+        xlo, xhi = _down(C - rad), _up(C + rad)
+        for _ in range(iterations):
+            RX = imatmul(R, (xlo, xhi))
+            xlo = np.maximum(xlo, _down(C + RX[0]))
+            xhi = np.minimum(xhi, _up(C + RX[1]))
+    xlo = np.where(ok[:, None, None], xlo, -_INF)
+    xhi = np.where(ok[:, None, None], xhi, _INF)
+    return xlo, xhi, ok
+
+
+def neumann_upper(Ebar: np.ndarray, rhs: np.ndarray):
+    """Sound upper bound of (I − Ē)⁻¹·rhs for Ē ≥ 0 (B, n, n) and rhs ≥ 0 (B, n, r), with the proof of ρ(Ē) < 1.
+
+    Returns
+    -------
+    Y : (B, n, r)
+        Y ≥ (I − Ē)⁻¹ rhs entrywise (inf where not proved).
+    ok : (B,) bool
+        Where ρ(Ē) < 1 is proved (I − Ē a nonsingular M-matrix).
+    theta : (B,)
+        The proved bound ρ(Ē) ≤ θ (inf where no positive x was found).
+    """
+    B, n, _ = Ebar.shape
+    I = _eye(n)
+    with np.errstate(all="ignore"):
+        K = I - Ebar
+        finite = np.all(np.isfinite(Ebar), axis=(1, 2)) & np.all(np.isfinite(rhs), axis=(1, 2))
+        K = np.where(finite[:, None, None], K, I)
+        try:
+            x = np.linalg.solve(K, np.ones((B, n, 1)))[..., 0]
+            Y = np.linalg.solve(K, np.where(finite[:, None, None], rhs, 0.0))
+        except np.linalg.LinAlgError:
+            x = np.full((B, n), np.nan)
+            Y = np.full(rhs.shape, np.nan)
+            for b in range(B):
+                try:
+                    x[b] = np.linalg.solve(K[b], np.ones(n))
+                    Y[b] = np.linalg.solve(K[b], rhs[b])
+                except np.linalg.LinAlgError:
+                    pass
+        positive = finite & np.all(x > 0, axis=1) & np.all(np.isfinite(x), axis=1)
+        x = np.where(positive[:, None], x, 1.0)
+        Ex = umatmul(Ebar, x[..., None])[..., 0]
+        theta = np.max(_up(Ex / x), axis=1)
+        theta = np.where(positive, theta, _INF)
+        ok = theta < 1.0
+        # Shift the float solution up along x ((I − Ē)x ≈ 1) to absorb the residual, then verify y − Ēy ≥ rhs.
+        shift = 1e-12 * np.max(np.abs(np.where(np.isfinite(Y), Y, 0.0)), axis=1, keepdims=True) + 1e-300
+        Y = Y + shift * x[..., None]
+        EY = umatmul(Ebar, np.maximum(Y, 0.0))  # Ē ≥ 0: Ē·max(Y, 0) ≥ Ē·Y
+        lhs = _down(Y - EY)
+        good = np.all(lhs >= rhs, axis=1) & np.all(np.isfinite(Y), axis=1)  # (B, r)
+        # Fallback per column: rhs ≤ c·x ⇒ N·rhs ≤ c·x/(1 − θ).
+        c = np.max(_up(rhs / x[..., None]), axis=1)  # (B, r)
+        denom = _down(1.0 - theta)
+        fb = _up(_up(c[:, None, :] * x[..., None]) / denom[:, None, None])
+        Y = np.where(good[:, None, :], Y, fb)
+        Y = np.where(ok[:, None, None], Y, _INF)
+    return Y, ok, theta
+
+
+# --------------------------------------------------------------------------------------------------------------
+# the enclosures of the four matrices on boxes of q
+# --------------------------------------------------------------------------------------------------------------
+@dataclass
+class Enclosure:
+    """Per-box sound upper bounds of |entry| of each quantity.
+
+    ``upper[name]`` has shape (B, n, n); ``rho[b]`` is the proved bound of ρ(Ē) on box b (inf: not proved);
+    ``ok[b]`` tells that the linear forms (steps 1–4) were proved on box b; ``weight[b, k]`` =
+    r_k·max_ij |A_k^c|_ij is parameter k's share of Ē_c (where splitting the parameter box pays).
+    """
+
+    upper: dict[str, np.ndarray]
+    rho: np.ndarray
+    ok: np.ndarray
+    Ebar: np.ndarray
+    weight: np.ndarray
+
+
+def _imul(a, b):
+    """Elementwise interval product, outward rounded."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        p = (a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1])
+        lo = _down(np.minimum(np.minimum(p[0], p[1]), np.minimum(p[2], p[3])))
+        hi = _up(np.maximum(np.maximum(p[0], p[1]), np.maximum(p[2], p[3])))
+    return _clean(lo, hi)
+
+
+def _combine(wlo: np.ndarray, whi: np.ndarray, Y) -> tuple[np.ndarray, np.ndarray]:
+    """Enclosure of Σ_k w_k Y_k for w_k ∈ [wlo, whi] (B, p) and Y_k ∈ [Y] (B, p, n, n)."""
+    lo, hi = _imul((wlo[:, :, None, None], whi[:, :, None, None]), Y)
+    return _sum_out(lo, hi, 1)
+
+
+def _sub(a, b):
+    return _down(a[0] - b[1]), _up(a[1] - b[0])
+
+
+def parameter_centre(basis, plo: np.ndarray, phi: np.ndarray):
+    """Centre c and radius r (B, p) of parameter sub-boxes [plo, phi] ⊂ c ± r (r rounded upwards)."""
+    c = 0.5 * plo + 0.5 * phi
+    r = np.maximum(_up(phi - c), _up(c - plo))
+    return c, r
+
+
+def enclose(basis, qlo: np.ndarray, qhi: np.ndarray, plo: np.ndarray | None = None,
+            phi: np.ndarray | None = None, direct: bool = True, mean_value: bool = True) -> Enclosure:
+    """Sound upper bounds of the four matrices over boxes [qlo, qhi] (B, n-1) × parameter boxes.
+
+    Parameters
+    ----------
+    basis : InertiaBasis
+    qlo, qhi : (B, n-1)
+        Boxes of q2..qn.
+    plo, phi : (B, p), optional
+        Sub-boxes of δπ; the whole box [−Δπ, Δπ] by default.
+    direct : bool
+        Also run :func:`direct_forms` and keep the entrywise minimum.
+    mean_value : bool
+        Also use the mean-value form in q (:func:`_mean_value`) and keep the entrywise minimum.
+
+    Notes
+    -----
+    On a parameter sub-box c ± r the expansion of the module docstring is taken about the *local* nominal
+    M_c = Σ_k (π0_k + c_k) Y_k, G_c = M_c⁻¹, E_c = G_c Σ_k (δπ_k − c_k) Y_k, Ē_c = Σ_k r_k |G_c Y_k|. Each
+    quantity is F = M⁻¹W − V with (W, V) = (I, 0) for M⁻¹, (I, G) for ΔG and (Mo, I) for ΔG·Mo; with
+    M⁻¹ = G_c − E_c G_c + E_c²(I + E_c)⁻¹G_c and P = G_c W:
+
+        F = (P − V) − E_c P + E_c²(I + E_c)⁻¹P  ⇒  |F| ≤ |P − V| + Σ_k r_k |A_k^c P| + S_c |P|,
+
+    S_c ≥ (I − Ē_c)⁻¹Ē_c². With c = 0 this is the form of the module docstring (P − V = 0 for ΔG and ΔG·Mo).
+    The remainder is O(r²), so the bounds converge as the parameter box shrinks; the natural interval
+    extension in q converges only linearly in the width of Q, the mean-value form quadratically.
+    """
+    qlo, qhi = np.atleast_2d(qlo), np.atleast_2d(qhi)
+    B = qlo.shape[0]
+    dpi = np.asarray(basis.pi_radius, dtype=float)
+    if plo is None:
+        plo, phi = np.broadcast_to(-dpi, (B, dpi.size)), np.broadcast_to(dpi, (B, dpi.size))
+    Y = basis_intervals(basis, qlo, qhi)
+    mv = None
+    if mean_value:
+        # Y(Q) ⊂ Y(q_m) + Σ_i ∂Y/∂q_i(Q)·[−ρ_i, ρ_i] (mean-value theorem), intersected with the natural
+        # extension: it removes the dependency inside Y (e.g. sin² + (1 + cos)²) to second order.
+        qm = np.clip(0.5 * qlo + 0.5 * qhi, qlo, qhi)
+        rad = np.maximum(_up(qhi - qm), _up(qm - qlo))
+        Yp = basis_intervals(basis, qm, qm)
+        dY = basis_jacobian_intervals(basis, qlo, qhi)
+        lo, hi = Yp
+        for i in range(qlo.shape[1]):
+            t = _imul((dY[0][:, i], dY[1][:, i]), (-rad[:, i, None, None, None], rad[:, i, None, None, None]))
+            lo, hi = _down(lo + t[0]), _up(hi + t[1])
+        Y = (np.maximum(Y[0], lo), np.minimum(Y[1], hi))
+        mv = (Yp, dY, rad)
+    upper, theta, ok, Ebar, weight, Mo, G, X = _forms(basis, Y, plo, phi, direct, mv)
+    if mean_value:
+        for k, v in _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct).items():
+            upper[k] = np.minimum(upper[k], v)
+    upper["abs_delta_G_abs_M_o"] = umatmul(upper["delta_G"], _abs_upper(Mo))
+    return Enclosure(upper, theta, ok, Ebar, weight)
+
+
+def _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct) -> dict[str, np.ndarray]:
+    """Mean-value form in q: sup_{Q×Π'} |F_ij| ≤ sup_{Π'} |F_ij(q_m, ·)| + Σ_i upper|∂F_ij/∂q_i|(Q×Π')·ρ_i.
+
+    q_m is a float point of Q and ρ_i ≥ max(q_hi,i − q_m,i, q_m,i − q_lo,i). F is smooth on Q × Π' where M is
+    proved nonsingular (X is the enclosure of M⁻¹ over Q × Π', G of Mo⁻¹ over Q). With dM_i = ∂M/∂q_i =
+    Σ_k π_k ∂Y_k/∂q_i and dMo_i = Σ_k π0_k ∂Y_k/∂q_i:
+
+    * ∂M⁻¹/∂q_i = −M⁻¹ dM_i M⁻¹;
+    * ∂ΔG/∂q_i = −M⁻¹ dM_i M⁻¹ + G dMo_i G;
+    * ∂(ΔG·Mo)/∂q_i = ∂(M⁻¹Mo)/∂q_i = −M⁻¹ dM_i M⁻¹ Mo + M⁻¹ dMo_i.
+    """
+    B, d = qlo.shape
+    pi0 = np.asarray(basis.pi_nominal, dtype=float)
+    qm = np.clip(0.5 * qlo + 0.5 * qhi, qlo, qhi)
+    rad = np.maximum(_up(qhi - qm), _up(qm - qlo))  # (B, d)
+    Yp = basis_intervals(basis, qm, qm)
+    point = _forms(basis, Yp, plo, phi, direct)[0]
+    dY = basis_jacobian_intervals(basis, qlo, qhi)  # (B, d, p, n, n)
+    w = (_down(pi0 + plo), _up(pi0 + phi))  # π = π0 + δπ over Π'
+    p0 = np.broadcast_to(pi0, plo.shape)
+    out = {k: v.copy() for k, v in point.items()}
+    for i in range(d):
+        Yi = (dY[0][:, i], dY[1][:, i])
+        dM = _combine(w[0], w[1], Yi)
+        dMo = _combine(p0, p0, Yi)
+        XdMX = imatmul(imatmul(X, dM), X)
+        neg = (-XdMX[1], -XdMX[0])
+        GdMoG = imatmul(imatmul(G, dMo), G)
+        ders = {
+            "M_inv": neg,
+            "delta_G": (_down(neg[0] + GdMoG[0]), _up(neg[1] + GdMoG[1])),
+            "delta_G_M_o": (lambda a, b: (_down(a[0] + b[0]), _up(a[1] + b[1])))(imatmul(neg, Mo), imatmul(X, dMo)),
+        }
+        for k, der in ders.items():
+            out[k] = _up(out[k] + _up(_abs_upper(der) * rad[:, i, None, None]))
+    return {k: np.where(np.isnan(v), _INF, v) for k, v in out.items()}
+
+
+def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None):
+    """The linear forms (and the direct ones) on given enclosures Y of the basis over Q; see :func:`enclose`.
+
+    Returns (upper of M_inv, delta_G, delta_G_M_o; θ; ok; Ē_c; weight; Mo; G; X) with X the enclosure of M⁻¹ over
+    Q × Π' (the whole line where not proved). ``mv`` = (Y(q_m), ∂Y/∂q(Q), ρ) makes every inverse a mean-value
+    Krawczyk enclosure about q_m (:func:`inverse_enclosure` with ``parts``), and A_k^c = G_c Y_k is also
+    enclosed by A_k^c(q_m) + Σ_i ∂A_k^c/∂q_i(Q)·[−ρ_i, ρ_i], ∂A_k^c/∂q_i = −G_c (∂M_c/∂q_i) A_k^c + G_c ∂Y_k/∂q_i
+    (the intersection is kept). Without ``mv``, Q is a point and Y its enclosure.
+    """
+    B = Y[0].shape[0]
+    pi0 = np.asarray(basis.pi_nominal, dtype=float)
+    n = basis.n
+    c, r = parameter_centre(basis, plo, phi)
+    centred = np.all(c == 0.0, axis=1)
+    p0 = np.broadcast_to(pi0, (B, pi0.size))
+    wc = (_down(p0 + c), _up(p0 + c))  # π0 + c, enclosed: M_c is the real Σ (π0_k + c_k) Y_k
+    Yp, dY, rad = (Y, None, None) if mv is None else mv
+    d = 0 if dY is None else dY[0].shape[1]
+    dYs = [(dY[0][:, i], dY[1][:, i]) for i in range(d)]
+    Mo = _combine(p0, p0, Y)
+    Glo, Ghi, okG = inverse_enclosure(_combine(p0, p0, Yp), parts=[(_combine(p0, p0, t), rad[:, i])
+                                                                     for i, t in enumerate(dYs)])
+    dMc = [_combine(wc[0], wc[1], t) for t in dYs]
+    Mc_p = _combine(wc[0], wc[1], Yp)
+    if np.all(centred):
+        Gc, okc = (Glo, Ghi), okG
+    else:
+        Gc_lo, Gc_hi, okc = inverse_enclosure(Mc_p, parts=[(t, rad[:, i]) for i, t in enumerate(dMc)])
+        Gc = (np.where(centred[:, None, None], Glo, Gc_lo), np.where(centred[:, None, None], Ghi, Gc_hi))
+        okc = np.where(centred, okG, okc)
+    Gc4 = (Gc[0][:, None], Gc[1][:, None])
+    A = imatmul(Gc4, Y)  # A_k^c = G_c Y_k, (B, p, n, n)
+    if d:
+        Gp = inverse_enclosure(Mc_p)
+        lo, hi = imatmul((Gp[0][:, None], Gp[1][:, None]), Yp)
+        for i in range(d):
+            T = imatmul(Gc, dMc[i])  # G_c ∂M_c/∂q_i
+            TA = imatmul((T[0][:, None], T[1][:, None]), A)
+            GdY = imatmul(Gc4, dYs[i])
+            der = (_down(GdY[0] - TA[1]), _up(GdY[1] - TA[0]))
+            t = _imul(der, (-rad[:, i, None, None, None], rad[:, i, None, None, None]))
+            lo, hi = _down(lo + t[0]), _up(hi + t[1])
+        A = (np.maximum(A[0], lo), np.minimum(A[1], hi))
+    absA = _abs_upper(A)
+    Ebar = _wsum_upper_b(r, absA)
+    S, ok, theta = neumann_upper(Ebar, umatmul(Ebar, Ebar))
+    ok &= okG & okc
+    I = np.broadcast_to(np.eye(n), (B, n, n))
+    zero = np.zeros((B, n, n))
+    P_I = Gc
+    P_Mo = imatmul(Gc, Mo)
+    cases = {
+        "M_inv": (P_I, _abs_upper(P_I)),
+        "delta_G": (P_I, np.where(centred[:, None, None], zero, _abs_upper(_sub(P_I, (Glo, Ghi))))),
+        "delta_G_M_o": (P_Mo, np.where(centred[:, None, None], zero, _abs_upper(_sub(P_Mo, (I, I))))),
+    }
+    p = r.shape[1]
+    second = (p <= 9) if second_order is None else second_order
+    if second:
+        # E² = Σ_k δ_k² A_k² + Σ_{k<l} δ_k δ_l (A_k A_l + A_l A_k), δ = δπ − c, |δ_k| ≤ r_k: the pairs are summed
+        # before the absolute value, so cancellations between A_k A_l and A_l A_k are kept.
+        AA = imatmul((A[0][:, :, None], A[1][:, :, None]), (A[0][:, None], A[1][:, None]))  # (B, p, p, n, n)
+        sym = (_down(AA[0] + AA[0].swapaxes(1, 2)), _up(AA[1] + AA[1].swapaxes(1, 2)))
+        iu = np.triu_indices(p, 1)
+        pair = (np.concatenate([AA[0][:, np.arange(p), np.arange(p)], sym[0][:, iu[0], iu[1]]], axis=1),
+                np.concatenate([AA[1][:, np.arange(p), np.arange(p)], sym[1][:, iu[0], iu[1]]], axis=1))
+        rr = np.concatenate([_up(r * r), _up(r[:, iu[0]] * r[:, iu[1]])], axis=1)
+        E3 = umatmul(Ebar, umatmul(Ebar, Ebar))
+        S3 = neumann_upper(Ebar, E3)[0]  # ≥ (I − Ē)⁻¹Ē³ ≥ |E³(I + E)⁻¹|
+    upper = {}
+    for name, (P, head) in cases.items():
+        P4 = (P[0][:, None], P[1][:, None])
+        AP = imatmul(A, P4)
+        lin = _wsum_upper_b(r, _abs_upper(AP))
+        rem = umatmul(S, _abs_upper(P))
+        upper[name] = np.where(ok[:, None, None], _up(_up(head + lin) + rem), _INF)
+        if second:
+            # (I + E)⁻¹ = I − E + E² − E³(I + E)⁻¹: F = (P − V) − E P + E² P − E³(I + E)⁻¹P.
+            quad = _wsum_upper_b(rr, _abs_upper(imatmul(pair, P4)))
+            u2 = _up(_up(_up(head + lin) + quad) + umatmul(S3, _abs_upper(P)))
+            upper[name] = np.minimum(upper[name], np.where(ok[:, None, None], u2, _INF))
+    # M(q, δπ) = M_c(q) + Σ_k (δπ_k − c_k) Y_k(q), |δπ_k − c_k| ≤ r_k: a mean-value set about M_c(q_m).
+    parts = [(t, rad[:, i]) for i, t in enumerate(dMc)] + [((Y[0][:, k], Y[1][:, k]), r[:, k])
+                                                           for k in range(r.shape[1])]
+    Xlo, Xhi, okX = inverse_enclosure(Mc_p, parts=parts)
+    X = (Xlo, Xhi)
+    if direct:
+        for k, v in direct_forms(basis, Y, plo, phi, X, (Glo, Ghi)).items():
+            upper[k] = np.minimum(upper[k], v)
+    return upper, theta, ok, Ebar, r * np.max(absA, axis=(2, 3)), Mo, (Glo, Ghi), X
+
+
+def _wsum_upper_b(w: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """Upper bound of Σ_k w_bk X_bk for per-box weights w ≥ 0 (B, p) and X ≥ 0 (B, p, ...)."""
+    w = w.reshape(w.shape + (1,) * (X.ndim - 2))
+    return _sum_out(_up(w * X), _up(w * X), 1)[1]
+
+
+def direct_forms(basis, Y, plo, phi, X, G) -> dict[str, np.ndarray]:
+    """Upper bounds from the enclosure X of M⁻¹ over Q × Π' (step 5 of the module docstring).
+
+    δM = Σ_k δπ_k Y_k over δπ ∈ [plo, phi]; then |M⁻¹| ≤ |X|, |ΔG·Mo| = |M⁻¹δM| ≤ |X·[δM]| and
+    |ΔG| = |M⁻¹δM G| ≤ |X·[δM]·G|, each by interval products (X is ±inf where not proved).
+    """
+    dM = _combine(plo, phi, Y)
+    XdM = imatmul(X, dM)
+    return {
+        "M_inv": _abs_upper(X),
+        "delta_G_M_o": _abs_upper(XdM),
+        "delta_G": _abs_upper(imatmul(XdM, G)),
+    }
+
+
+# --------------------------------------------------------------------------------------------------------------
+# values at points: floats (search) and arb balls (attained lower bounds)
+# --------------------------------------------------------------------------------------------------------------
+def point_values(basis, q: np.ndarray, dpi: np.ndarray, Yq: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Float values of the four (signed) matrices at points: q (B, n-1), δπ (B, p) -> dict of (B, n, n).
+
+    ``Yq`` (B, p, n, n) may be passed when the basis was already evaluated at q. ``abs_delta_G_abs_M_o`` is
+    |ΔG|·|Mo| (non-negative).
+    """
+    Yq = basis_values(basis, q) if Yq is None else Yq
+    pi0 = np.asarray(basis.pi_nominal, dtype=float)
+    Mo = np.einsum("k,bkij->bij", pi0, Yq)
+    M = Mo + np.einsum("bk,bkij->bij", dpi, Yq)
+    Minv = np.linalg.inv(M)
+    dG = Minv - np.linalg.inv(Mo)
+    return {"M_inv": Minv, "delta_G": dG, "delta_G_M_o": dG @ Mo, "abs_delta_G_abs_M_o": np.abs(dG) @ np.abs(Mo)}
+
+
+class _Arb:
+    """python-flint ``arb`` rules for :func:`verify.graph.walk` (rigorous balls)."""
+
+    def __init__(self):
+        from flint import arb
+
+        self.arb = arb
+
+    def const(self, c, like):
+        return self.arb(float(c))
+
+    def add(self, a, b):
+        return a + b
+
+    def sub(self, a, b):
+        return a - b
+
+    def mul(self, a, b):
+        return a * b
+
+    def div(self, a, b):
+        return a / b
+
+    def neg(self, a):
+        return -a
+
+    def twice(self, a):
+        return 2 * a
+
+    def sq(self, a):
+        return a * a
+
+    def inv(self, a):
+        return 1 / a
+
+    def sqrt(self, a):
+        return a.sqrt()
+
+    def sin(self, a):
+        return a.sin()
+
+    def cos(self, a):
+        return a.cos()
+
+
+def arb_values(basis, q, dpi) -> dict[str, list[list]]:
+    """The four matrices at one point (q, δπ) as python-flint ``arb`` balls that contain the real values.
+
+    Y_k(q) is walked in ``arb`` (the float q and δπ are exact), M = Σ (π0_k + δπ_k) Y_k and Mo are assembled
+    in ``arb_mat`` and inverted with ``arb_mat.inv`` (which raises when it cannot prove M nonsingular).
+    """
+    from flint import arb, arb_mat
+
+    from .graph import walk
+
+    f = basis_functions(basis)
+    ar = _Arb()
+    vals = walk(f.program, [[arb(float(v)) for v in np.atleast_1d(q)]], ar)[0]
+    n, p = f.n, f.p
+    Y = [[[vals[k * n * n + j * n + i] for j in range(n)] for i in range(n)] for k in range(p)]
+    pi0 = [arb(float(v)) for v in basis.pi_nominal]
+    pi = [pi0[k] + arb(float(dpi[k])) for k in range(p)]
+    Mo = arb_mat([[sum((pi0[k] * Y[k][i][j] for k in range(p)), arb(0)) for j in range(n)] for i in range(n)])
+    M = arb_mat([[sum((pi[k] * Y[k][i][j] for k in range(p)), arb(0)) for j in range(n)] for i in range(n)])
+    Minv, G = M.inv(), Mo.inv()
+    dG = Minv - G
+    dGMo = dG * Mo
+    absdG = arb_mat([[abs(dG[i, j]) for j in range(n)] for i in range(n)])
+    absMo = arb_mat([[abs(Mo[i, j]) for j in range(n)] for i in range(n)])
+    prod = absdG * absMo
+    mats = {"M_inv": Minv, "delta_G": dG, "delta_G_M_o": dGMo, "abs_delta_G_abs_M_o": prod}
+    return {k: [[m[i, j] for j in range(n)] for i in range(n)] for k, m in mats.items()}
