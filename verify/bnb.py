@@ -79,6 +79,7 @@ class EngineResult:
     evaluated: int
     seconds: float
     rel_tol: float
+    timings: dict[str, float]  # where the time went: enclose, witnesses, polish, arb, pool
 
     @property
     def boxes(self) -> int:
@@ -285,7 +286,15 @@ def bound_basis(
 
     BQlo, BQhi = qlo[None].copy(), qhi[None].copy()
     BPlo, BPhi = -dpi[None].copy(), dpi[None].copy()
-    enc = enclose(basis, BQlo, BQhi, BPlo, BPhi)
+    clock = {"enclose": 0.0, "witnesses": 0.0, "polish": 0.0, "arb": 0.0}
+
+    def timed(key, fn, *args, **kw):
+        t = time.perf_counter()
+        out = fn(*args, **kw)
+        clock[key] += time.perf_counter() - t
+        return out
+
+    enc = timed("enclose", enclose, basis, BQlo, BQhi, BPlo, BPhi)
     U = _flat(enc.upper)  # (B, E)
     rho, W = enc.rho, enc.weight
     # Each δπ_k's share of Ē, at the centre of Q (finite even where the root box is not yet proved).
@@ -299,9 +308,10 @@ def bound_basis(
     # Start points: a grid of q with the first-order worst vertices, then the local search.
     k = max(2, int(round(64 ** (1.0 / d))))
     grid = np.stack(np.meshgrid(*[np.linspace(a, b, k) for a, b in zip(qlo, qhi)], indexing="ij"), -1).reshape(-1, d)
-    wit.candidates(grid, np.broadcast_to(-dpi, (grid.shape[0], p)), np.broadcast_to(dpi, (grid.shape[0], p)))
+    timed("witnesses", wit.candidates, grid, np.broadcast_to(-dpi, (grid.shape[0], p)),
+          np.broadcast_to(dpi, (grid.shape[0], p)))
     if polish:
-        wit.polish(np.arange(E), qlo, qhi)
+        timed("polish", wit.polish, np.arange(E), qlo, qhi)
 
     def thresholds(lower):
         per = lower.reshape(4, n * n)
@@ -353,7 +363,7 @@ def bound_basis(
         chi = np.vstack([a_hi, hi_all])
         keep = np.ones(U.shape[0], dtype=bool)
         keep[chosen] = False
-        enc = enclose(basis, clo[:, :d], chi[:, :d], clo[:, d:], chi[:, d:])
+        enc = timed("enclose", enclose, basis, clo[:, :d], chi[:, :d], clo[:, d:], chi[:, d:])
         evaluated += clo.shape[0]
         BQlo = np.vstack([BQlo[keep], clo[:, :d]])
         BQhi = np.vstack([BQhi[keep], chi[:, :d]])
@@ -362,12 +372,12 @@ def bound_basis(
         U = np.vstack([U[keep], _flat(enc.upper)])
         rho = np.concatenate([rho[keep], enc.rho])
         W = np.vstack([W[keep], enc.weight])
-        wit.candidates(0.5 * clo[:, :d] + 0.5 * chi[:, :d], clo[:, d:], chi[:, d:])
+        timed("witnesses", wit.candidates, 0.5 * clo[:, :d] + 0.5 * chi[:, :d], clo[:, d:], chi[:, d:])
 
     up = U.max(axis=0)
     open_e = up > thresholds(wit.value)
     if polish and np.any(open_e):
-        wit.polish(np.flatnonzero(open_e), qlo, qhi, maxiter=80)
+        timed("polish", wit.polish, np.flatnonzero(open_e), qlo, qhi, maxiter=80)
 
     # Rigorous lowers at the witnesses (one arb evaluation per distinct point).
     lower = np.zeros(E)
@@ -375,9 +385,11 @@ def bound_basis(
     for e in range(E):
         key = np.concatenate([wit.q[e], wit.dpi[e]]).tobytes()
         points.setdefault(key, []).append(e)
+    t_arb = time.perf_counter()
     for es in points.values():
         for e, v in _rigorous_lower(basis, wit.q[es[0]], wit.dpi[es[0]], es).items():
             lower[e] = v
+    clock["arb"] = time.perf_counter() - t_arb
     closed = up <= thresholds(lower)
 
     bounds = {}
@@ -394,4 +406,6 @@ def bound_basis(
     part = Partition(BQlo, BQhi, BPlo, BPhi,
                      {name: U[:, i * n * n:(i + 1) * n * n].reshape(-1, n, n) for i, name in enumerate(QUANTITIES)},
                      rho)
-    return EngineResult(bounds, part, evaluated, time.perf_counter() - t0, rel)
+    total = time.perf_counter() - t0
+    clock["pool"] = total - sum(clock.values())
+    return EngineResult(bounds, part, evaluated, total, rel, clock)

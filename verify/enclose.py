@@ -155,13 +155,25 @@ def basis_jacobian_intervals(basis, qlo: np.ndarray, qhi: np.ndarray) -> tuple[n
 # --------------------------------------------------------------------------------------------------------------
 # interval matrix arithmetic, outward rounded
 # --------------------------------------------------------------------------------------------------------------
+_U = 2.0**-53  # unit roundoff of binary64
+_ETA = 2.0**-1074  # smallest subnormal: the absolute error of a product that underflows is below it
+
+
+def _gamma(k: int) -> float:
+    """A float ≥ γ_k = k·u/(1 − k·u) with room for the rounding of the bound itself (k·u ≪ 1 here)."""
+    return 2.0 * k * _U
+
+
 def _sum_out(lo: np.ndarray, hi: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
-    """Sum along ``axis`` with every addition rounded outwards."""
-    lo, hi = np.moveaxis(lo, axis, 0), np.moveaxis(hi, axis, 0)
-    slo, shi = lo[0], hi[0]
-    for k in range(1, lo.shape[0]):
-        slo, shi = _down(slo + lo[k]), _up(shi + hi[k])
-    return slo, shi
+    """Enclosure of the sum along ``axis``: |fl(Σx) − Σx| ≤ γ_{k−1}·Σ|x| for any summation order (Higham
+    2002, §4.2), and fl(Σ|x|) underestimates Σ|x| by at most a factor 1 − γ_{k−1}; ``_gamma`` covers both.
+    """
+    k = lo.shape[axis]
+    g = _gamma(k + 2)
+    with np.errstate(invalid="ignore", over="ignore"):
+        err_lo = np.sum(np.abs(lo), axis=axis) * g + k * _ETA
+        err_hi = np.sum(np.abs(hi), axis=axis) * g + k * _ETA
+        return _clean(_down(np.sum(lo, axis=axis) - err_lo), _up(np.sum(hi, axis=axis) + err_hi))
 
 
 def _clean(lo, hi):
@@ -169,25 +181,45 @@ def _clean(lo, hi):
     return np.where(np.isnan(lo), -_INF, lo), np.where(np.isnan(hi), _INF, hi)
 
 
+def _midrad(iv):
+    """(lo, hi) -> (m, r) with [lo, hi] ⊂ [m − r, m + r] (r rounded upwards; inf/NaN where unbounded)."""
+    with np.errstate(invalid="ignore"):
+        m = 0.5 * iv[0] + 0.5 * iv[1]
+    r = np.maximum(_up(iv[1] - m), _up(m - iv[0]))
+    return m, r
+
+
 def imatmul(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Enclosure of {A·B : A ∈ [a], B ∈ [b]} for interval matrices (..., n, m) and (..., m, r)."""
-    a0, a1 = a[0][..., :, :, None], a[1][..., :, :, None]
-    b0, b1 = b[0][..., None, :, :], b[1][..., None, :, :]
+    """Enclosure of {A·B : A ∈ [a], B ∈ [b]} for interval matrices (..., n, k) and (..., k, r).
+
+    Midpoint–radius form (one batched matmul per term, instead of 4k products and k outward additions):
+    with A = mA + ΔA, |ΔA| ≤ rA and likewise B, A·B − mA·mB = mA ΔB + ΔA mB + ΔA ΔB, so
+    |A·B − mA·mB| ≤ |mA| rB + rA (|mB| + rB); the float product C = fl(mA·mB) is off by at most
+    γ_k |mA||mB| (+ underflow), and every non-negative float sum or product above underestimates its real
+    value by at most a factor (1 − γ_{k+4}): the radius is therefore
+    rad = fl(T1 + T2 + γ_k T3)·(1 + 3(k+5)u) + 4(k+1)η with T1 = |mA| rB, T2 = rA (|mB| + rB), T3 = |mA||mB| in
+    floats, and the result [C − rad, C + rad] is rounded outwards. The radius form is at most 1.5 times the
+    endpoint form's width (Rump 1999) and exact for point matrices up to rounding.
+    """
+    k = a[0].shape[-1]
+    ma, ra = _midrad(a)
+    mb, rb = _midrad(b)
     with np.errstate(invalid="ignore", over="ignore"):
-        p = (a0 * b0, a0 * b1, a1 * b0, a1 * b1)
-        lo = _down(np.minimum(np.minimum(p[0], p[1]), np.minimum(p[2], p[3])))
-        hi = _up(np.maximum(np.maximum(p[0], p[1]), np.maximum(p[2], p[3])))
-        lo, hi = _clean(lo, hi)
-        return _clean(*_sum_out(lo, hi, -2))
+        C = ma @ mb
+        aa, ab = np.abs(ma), np.abs(mb)
+        T = aa @ rb + ra @ (ab + rb) + _gamma(k) * (aa @ ab)
+        rad = T * (1.0 + 3.0 * (k + 5) * _U) + 4 * (k + 1) * _ETA
+        return _clean(_down(C - rad), _up(C + rad))
 
 
 def umatmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Upper bound of A·B for entrywise non-negative float matrices (..., n, m) and (..., m, r)."""
+    """Upper bound of A·B for entrywise non-negative float matrices (..., n, k) and (..., k, r).
+
+    fl(A·B) ≥ (1 − γ_k)·A·B − k·η for non-negative data, so A·B ≤ fl(A·B)·(1 + 3(k+2)u) + 4(k+1)η.
+    """
+    k = a.shape[-1]
     with np.errstate(invalid="ignore", over="ignore"):
-        p = _up(a[..., :, :, None] * b[..., None, :, :])
-        s = p[..., 0, :]
-        for k in range(1, p.shape[-2]):
-            s = _up(s + p[..., k, :])
+        s = _up((a @ b) * (1.0 + 3.0 * (k + 2) * _U) + 4 * (k + 1) * _ETA)
     return np.where(np.isnan(s), _INF, s)
 
 
@@ -210,6 +242,24 @@ def _wsum_upper(w: np.ndarray, X: np.ndarray) -> np.ndarray:
 
 def _eye(n: int) -> np.ndarray:
     return np.eye(n)
+
+
+def _float_inverse(A) -> np.ndarray:
+    """Float inverse of the midpoints of interval matrices (B, n, n); NaN where singular or not finite."""
+    lo, hi = A
+    with np.errstate(all="ignore"):
+        mid = 0.5 * lo + 0.5 * hi
+        finite = np.all(np.isfinite(mid), axis=(1, 2))
+        C = np.full_like(mid, np.nan)
+        try:
+            C[finite] = np.linalg.inv(mid[finite])
+        except np.linalg.LinAlgError:  # some midpoint singular: invert one by one
+            for b in np.flatnonzero(finite):
+                try:
+                    C[b] = np.linalg.inv(mid[b])
+                except np.linalg.LinAlgError:
+                    pass
+    return C
 
 
 def inverse_enclosure(A: tuple[np.ndarray, np.ndarray], iterations: int = 2, parts=()):
@@ -235,18 +285,10 @@ def inverse_enclosure(A: tuple[np.ndarray, np.ndarray], iterations: int = 2, par
     """
     lo, hi = A
     B, n, _ = lo.shape
-    mid = 0.5 * lo + 0.5 * hi
     with np.errstate(all="ignore"):
-        finite = np.all(np.isfinite(mid), axis=(1, 2))
-        C = np.zeros_like(mid)
-        try:
-            C[finite] = np.linalg.inv(mid[finite])
-        except np.linalg.LinAlgError:  # some midpoint singular: invert one by one
-            for b in np.flatnonzero(finite):
-                try:
-                    C[b] = np.linalg.inv(mid[b])
-                except np.linalg.LinAlgError:
-                    finite[b] = False
+        C = _float_inverse(A)
+        finite = np.all(np.isfinite(C), axis=(1, 2))
+        C = np.where(finite[:, None, None], C, 0.0)
         CA = imatmul((C, C), (lo, hi))
         I = _eye(n)
         R = (_down(I - CA[1]), _up(I - CA[0]))
@@ -414,7 +456,9 @@ def enclose(basis, qlo: np.ndarray, qhi: np.ndarray, plo: np.ndarray | None = No
             lo, hi = _down(lo + t[0]), _up(hi + t[1])
         Y = (np.maximum(Y[0], lo), np.minimum(Y[1], hi))
         mv = (Yp, dY, rad)
-    upper, theta, ok, Ebar, weight, Mo, G, X = _forms(basis, Y, plo, phi, direct, mv)
+    # the second-order term pays at the expansion point (below); over Q the first-order form suffices
+    second = False if mean_value else None
+    upper, theta, ok, Ebar, weight, Mo, G, X = _forms(basis, Y, plo, phi, direct, mv, second_order=second)
     if mean_value:
         for k, v in _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct).items():
             upper[k] = np.minimum(upper[k], v)
@@ -493,16 +537,32 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None):
     Gc4 = (Gc[0][:, None], Gc[1][:, None])
     A = imatmul(Gc4, Y)  # A_k^c = G_c Y_k, (B, p, n, n)
     if d:
-        Gp = inverse_enclosure(Mc_p)
-        lo, hi = imatmul((Gp[0][:, None], Gp[1][:, None]), Yp)
+        # Krawczyk for the matrix equation M_c(q) A_k = Y_k(q): with C ≈ M_c(q_m)⁻¹, A_k = C Y_k + (I − C M_c) A_k,
+        # where C Y_k(q) ∈ C Y_k(q_m) + Σ_i (C ∂Y_k/∂q_i)(Q)·[−ρ_i, ρ_i] and I − C M_c(q) ∈ [R] likewise: C is
+        # multiplied into each derivative before widening, which keeps its cancellations.
+        C = _float_inverse(Mc_p)
+        Cm = (C, C)
+        Cm4 = (C[:, None], C[:, None])
+        CY = imatmul(Cm4, Yp)
+        CM = imatmul(Cm, Mc_p)
+        R = (_down(np.eye(n) - CM[1]), _up(np.eye(n) - CM[0]))
         for i in range(d):
-            T = imatmul(Gc, dMc[i])  # G_c ∂M_c/∂q_i
-            TA = imatmul((T[0][:, None], T[1][:, None]), A)
-            GdY = imatmul(Gc4, dYs[i])
-            der = (_down(GdY[0] - TA[1]), _up(GdY[1] - TA[0]))
-            t = _imul(der, (-rad[:, i, None, None, None], rad[:, i, None, None, None]))
-            lo, hi = _down(lo + t[0]), _up(hi + t[1])
-        A = (np.maximum(A[0], lo), np.minimum(A[1], hi))
+            ri = rad[:, i]
+            t = _imul(imatmul(Cm4, dYs[i]), (-ri[:, None, None, None], ri[:, None, None, None]))
+            CY = (_down(CY[0] + t[0]), _up(CY[1] + t[1]))
+            t = _imul(imatmul(Cm, dMc[i]), (-ri[:, None, None], ri[:, None, None]))
+            R = (_down(R[0] - t[1]), _up(R[1] - t[0]))
+        R4 = (R[0][:, None], R[1][:, None])
+        # A priori: |A| ≤ |CY| + |R||A| ⇒ |A| ≤ (I − |R|)⁻¹|CY| (all p columns blocks at once), then A ⊂ CY + R·A.
+        Bp, p_ = CY[0].shape[:2]
+        cy = np.moveaxis(_abs_upper(CY), 1, 2).reshape(Bp, n, p_ * n)
+        bound, okR, _ = neumann_upper(_abs_upper(R), cy)
+        bound = np.moveaxis(bound.reshape(Bp, n, p_, n), 2, 1)
+        RA = imatmul(R4, (-bound, bound))
+        A = (np.maximum(A[0], _down(CY[0] + RA[0])), np.minimum(A[1], _up(CY[1] + RA[1])))
+        for _ in range(2):
+            RA = imatmul(R4, A)
+            A = (np.maximum(A[0], _down(CY[0] + RA[0])), np.minimum(A[1], _up(CY[1] + RA[1])))
     absA = _abs_upper(A)
     Ebar = _wsum_upper_b(r, absA)
     S, ok, theta = neumann_upper(Ebar, umatmul(Ebar, Ebar))
