@@ -14,7 +14,7 @@ from rich.console import Console
 from rich.table import Table
 
 from .certificate import write_certificate
-from .spec import SpecError, load_spec, require_paper_class
+from .spec import SpecError, load_spec
 
 __all__ = ["OneLineParser", "main", "summary"]
 
@@ -44,26 +44,39 @@ def _fmt_point(w) -> str:
     return f"({w[0]:+.4g} kg, {w[1]:+.4g} kg, {w[2]:.4f} rad)"
 
 
+def _fmt_chain_point(w, doc: dict) -> str:
+    """A witness (q2..qn, δπ) of the n-link engine: angles in rad, then the non-zero parameter offsets."""
+    nq = len(doc["box"]["q"])
+    names = doc["box"]["parameters"]["names"]
+    q = ", ".join(f"{v:.4f}" for v in w[:nq])
+    dp = ", ".join(f"δ{k} {v:+.3g}" for k, v in zip(names, w[nq:], strict=True) if v != 0)
+    return f"q = ({q}); {dp or 'nominal'}"
+
+
 def verdict_line(doc: dict) -> str:
     """The one line a CI gate prints."""
-    c1, c2 = doc["spec"]["uncertainty"]["mass"]
-    return f"{doc['verdict'].upper()}: c = ({c1:g}, {c2:g}); {doc['verdict_reason']}"
+    c = ", ".join(f"{v:g}" for v in doc["spec"]["uncertainty"]["mass"])
+    return f"{doc['verdict'].upper()}: c = ({c}); {doc['verdict_reason']}"
 
 
 def summary(doc: dict, console: Console) -> None:
     """Print the bounds, ξ and maximal-uncertainty tables and the verdict."""
+    chain = doc.get("model") == "chain"
     t = Table(title="Worst case over the box: sup of |entry| (upper sound, lower attained at the witness)")
-    for col in ("quantity", "entry", "upper", "lower", "gap", "witness (δm1, δm2, q2)", "status"):
+    witness = "witness (q2..qn; δ parameters)" if chain else "witness (δm1, δm2, q2)"
+    for col in ("quantity", "entry", "upper", "lower", "gap", witness, "status"):
         t.add_column(col)
+    point = (lambda w: _fmt_chain_point(w, doc)) if chain else _fmt_point
     for name, b in doc["bounds"].items():
         if name == "delta_G_norm2":
             t.add_row(name, "", f"{b['upper']:.7g}", f"{b['lower']:.7g}", f"{b['gap']:.1e}",
                       _fmt_point(b["witness"]), b["status"])
             continue
-        for i in range(2):
-            for j in range(2):
+        n = len(b["upper"])
+        for i in range(n):
+            for j in range(n):
                 t.add_row(name if i == j == 0 else "", f"{i + 1}{j + 1}", f"{b['upper'][i][j]:.7g}",
-                          f"{b['lower'][i][j]:.7g}", f"{b['gap'][i][j]:.1e}", _fmt_point(b["witness"][i][j]),
+                          f"{b['lower'][i][j]:.7g}", f"{b['gap'][i][j]:.1e}", point(b["witness"][i][j]),
                           b["status"][i][j])
     console.print(t)
     x = Table(title="ξ = I − B: K ≥ ξ⁻¹|φ̂| feasible iff ξ is a nonsingular M-matrix (paper: Remark 2 asks PD)")
@@ -78,7 +91,15 @@ def summary(doc: dict, console: Console) -> None:
                   if e["symmetric_pd"]["margin"] is not None else str(e["symmetric_pd"]["holds"]),
                   str(e["tau"]["m_matrix"]["holds"]))
     console.print(x)
-    if "max_uncertainty" in doc:
+    if "max_uncertainty" in doc and chain:
+        m = Table(title="Robust margin: largest scale of the whole parameter box that stays certified")
+        for col in ("formulation", "margin", "next scale probed", "there"):
+            m.add_column(col)
+        for f, e in doc["max_uncertainty"].items():
+            m.add_row(f, "-" if e["margin"] is None else f"{e['margin']:.4g}",
+                      "-" if e["above"] is None else f"{e['above']:.4g}", e["above_status"])
+        console.print(m)
+    elif "max_uncertainty" in doc:
         m = Table(title="Maximal allowable uncertainty (c1 = c2 = c)")
         for col in ("formulation", "uniform c (τ = 1)", f"uniform c (τ = {doc['gains']['tau']:.4f})",
                     "paper's incremental algorithm", "frontier points"):
@@ -95,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     err = Console(stderr=True)
     try:
-        spec = require_paper_class(load_spec(args.spec))
+        spec = load_spec(args.spec)
     except SpecError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -8,9 +8,9 @@ from . import maxunc, xi
 from .bounds import BOUND_NAMES, box_of, compute_bounds
 from .certificate import SCHEMA_VERSION, seal, software_versions
 from .paper import PAPER_Q2_FOR_M_O
-from .spec import Spec, require_paper_class, spec_sha256, spec_to_dict
+from .spec import Spec, SpecError, paper_class_violation, spec_sha256, spec_to_dict
 
-__all__ = ["PAPER_Q2_FOR_M_O", "assemble", "certify", "paper_bounds"]
+__all__ = ["PAPER_Q2_FOR_M_O", "assemble", "certify", "certify_chain", "chain_bounds", "paper_bounds"]
 
 
 def paper_bounds(spec: Spec, rel_tol: float | None = None) -> dict:
@@ -58,7 +58,8 @@ def certify(
     progress : callable, optional
         Called with a short message at each stage.
     """
-    require_paper_class(spec)  # SpecError until the n-link engine lands
+    if paper_class_violation(spec) is not None:
+        return certify_chain(spec, with_max_uncertainty=with_max_uncertainty, rel_tol=rel_tol, progress=progress)
     say = progress or (lambda _msg: None)
     say("worst-case bounds over the box")
     tol = {"rel_tol": rel_tol, "abs_tol": rel_tol}
@@ -71,3 +72,69 @@ def certify(
         say("maximal allowable uncertainty")
         mu = maxunc.max_uncertainty(spec, progress=progress is not None)
     return assemble(spec, bounds, paper, mu)
+
+
+def chain_bounds(spec: Spec, rel_tol: float | None = None, scale: float = 1.0,
+                 progress: Callable[[str], None] | None = None):
+    """The n-link engine (:func:`verify.bnb.bound_basis`) on the spec's box, the parameter box scaled by ``scale``.
+
+    The scaled radii are rounded up, so the box bounded contains the real scaled box.
+    """
+    import dataclasses
+
+    import numpy as np
+
+    from .bnb import bound_basis
+    from .chain import inertia_basis
+
+    basis = inertia_basis(spec.arm, spec.uncertainty)
+    if scale != 1.0:
+        basis = dataclasses.replace(basis, pi_radius=np.nextafter(basis.pi_radius * scale, np.inf))
+    q = np.asarray(spec.uncertainty.q, dtype=float)
+    settings = spec.bounds
+    return bound_basis(basis, q[:, 0], q[:, 1], rel_tol=rel_tol, max_boxes=settings.max_boxes, progress=progress)
+
+
+def certify_chain(
+    spec: Spec,
+    *,
+    with_max_uncertainty: bool = True,
+    rel_tol: float | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """The certificate of any planar chain (:mod:`verify.chain`, bounds by :mod:`verify.bnb`).
+
+    Layout as the two-link certificate where the quantities are the same (``bounds.<name>`` n×n, ``xi.<f>``,
+    ``gains``, ``verdict``), with the sound formulations only (the paper's formulation and Table I exist for the
+    paper's arm alone), the box as q ranges and a parameter box, and ``proof.partition``: the boxes that prove
+    every upper bound, each with its enclosures.
+    """
+    from . import margin
+    from .chain import inertia_basis
+
+    if spec.controller.formulation in ("paper", "table1"):
+        raise SpecError(f"controller.formulation = {spec.controller.formulation!r}: the paper's formulations exist "
+                        "for the paper's two-link arm only (use product or separated, or leave it out)")
+    say = progress or (lambda _msg: None)
+    say("worst-case bounds over the box (n-link engine)")
+    result = chain_bounds(spec, rel_tol=rel_tol, progress=lambda m: say(f"bounds: {m}"))
+    basis = inertia_basis(spec.arm, spec.uncertainty)
+    say("xi: M-matrix and positive-definiteness certificates")
+    doc = {
+        "schema_version": SCHEMA_VERSION,
+        "model": "chain",
+        "spec": spec_to_dict(spec),
+        "spec_sha256": spec_sha256(spec),
+        "box": {"q": [list(map(float, r)) for r in spec.uncertainty.q],
+                "parameters": {"names": list(basis.names), "nominal": basis.pi_nominal.tolist(),
+                               "radius": basis.pi_radius.tolist()}},
+        "bounds": {name: b.to_json() for name, b in result.bounds.items()},
+        "proof": {"partition": result.partition.to_json(), "boxes": result.boxes,
+                  "rel_tol": result.rel_tol, "seconds": round(result.seconds, 3)},
+        **xi.sound_sections(spec, result.bounds),
+        "software": software_versions(),
+    }
+    if with_max_uncertainty:
+        say("maximal allowable uncertainty: scaling margin of the whole box")
+        doc["max_uncertainty"] = {f: margin.scaling_margin(spec, f, progress=say) for f in xi.SOUND_BOUND}
+    return seal(doc)

@@ -39,6 +39,7 @@ from .exact import (
     shifted_identity_minus,
     symmetric_pd_test,
 )
+from .gains import LAW
 from .paper import PAPER_Q2_FOR_M_O, TABLE1, is_paper_design, table1_B
 from .spec import FORMULATIONS, Spec
 
@@ -388,31 +389,47 @@ def table1_gains(spec: Spec, tau: float) -> dict:
 
 
 def _gains_section(spec: Spec, xi: dict, Bs: dict, bounds: dict, decided_by: str | None) -> dict:
+    """The ``gains`` section: τI − B and its exact inverse for every formulation in ``xi`` (plus Table I as printed
+    for the paper's design), the sound |M⁻¹| bound, and which formulation the controller uses by default."""
     ctl = spec.controller
     tau = safe_tau(spec)
-    formulations = {f: _gain_entry(Bs[f], tau, xi[f]["tau"]["m_matrix"]["holds"] is True) for f in FORMULATIONS}
-    if is_paper_design(spec):
+    formulations = {f: _gain_entry(Bs[f], tau, xi[f]["tau"]["m_matrix"]["holds"] is True) for f in xi}
+    paper_layout = "paper" in xi  # the two-link certificate (paper class) repeats c2 and carries Table I
+    if paper_layout and is_paper_design(spec):
         formulations["table1"] = table1_gains(spec, tau)
     return {
         "tau": float(tau),
         "boundary_layer": float(ctl.delta),
         "slope": float(ctl.tanh_slope),
-        "c2": float(spec.uncertainty.mass[1]),
+        **({"c2": float(spec.uncertainty.mass[1])} if paper_layout else {}),
         "decided_by": decided_by,
         "default_formulation": ctl.formulation if ctl.formulation is not None else decided_by,
         "M_inv_upper": np.asarray(bounds["M_inv"].upper, dtype=float).tolist(),
         "formulations": formulations,
-        "law": ("K = (tau I - B)^-1 |phi_hat|; |phi_hat| = M_inv_upper |dN| + "
-                "[lam_i(|qd_i| + |rd_i|) + |rdd_i| + eta_i]"),
+        "law": LAW,
         "guarantee": (
             f"Outside the boundary layer |s_i| >= {ctl.delta!r}, where tanh({ctl.tanh_slope!r} |s_i|) >= "
             f"tau = {tau!r}, the law V = -K tanh(slope s) with K = (tau I - B)^-1 |phi_hat| gives "
-            "s_i ds_i/dt <= -eta_i |s_i| for every mass perturbation in the box and every q2 in the range, "
+            "s_i ds_i/dt <= -eta_i |s_i| for every parameter perturbation in the box (and every disturbance "
+            "within its bound) and every q in the ranges, "
             "provided B is a sound bound (separated or product) and tau I - B is a nonsingular M-matrix "
-            "(formulations[f].feasible). Nothing is claimed inside the layer |s_i| < boundary_layer. The "
-            "paper formulation freezes Mo at q2 = pi/2 and carries no guarantee."
+            "(formulations[f].feasible). Nothing is claimed inside the layer |s_i| < boundary_layer."
+            + (" The paper formulation freezes Mo at q2 = pi/2 and carries no guarantee." if paper_layout else "")
         ),
     }
+
+
+def sound_sections(spec: Spec, bounds: dict) -> dict:
+    """``verdict``, ``verdict_reason``, ``xi`` and ``gains`` from the sound formulations only (any n-link arm).
+
+    ``bounds`` holds at least delta_G_M_o, abs_delta_G_abs_M_o and M_inv (each n×n).
+    """
+    Bs = {f: np.asarray(bounds[name].upper, dtype=float) for f, name in SOUND_BOUND.items()}
+    tau = safe_tau(spec)
+    xi = {f: formulation_entry(Bs[f], tau) for f in SOUND_BOUND}
+    verdict, reason, decided_by = _verdict(xi, bounds)
+    return {"verdict": verdict, "verdict_reason": reason, "xi": xi,
+            "gains": _gains_section(spec, xi, Bs, bounds, decided_by)}
 
 
 def certify(spec: Spec, bounds: dict, paper_bounds: dict) -> dict:

@@ -1,0 +1,94 @@
+"""The robust margin of an n-link design: the largest factor by which the whole uncertainty box can be scaled
+about the nominal and stay certified (what MATLAB's ``robstab`` calls the stability margin).
+
+Only the inertial parameters enter ξ (the masses, inertias and payload of :func:`verify.chain.inertia_basis`);
+friction and disturbance bounds change the gains, not their existence, so they are not scaled here. A probe at
+scale s runs the n-link engine on the box with every radius multiplied by s (rounded up) and says
+
+* ``certified`` when τI − B of the formulation is a nonsingular M-matrix, exactly (and ξ = I − B then too);
+* ``refuted`` when even the attained values (the lower bounds, at witnesses inside the box) give no M-matrix;
+* ``undecided`` otherwise (bounds too loose within the budget).
+
+The search brackets the margin between a certified scale and a scale that is refuted or undecided and bisects to
+``tol``; the result says which, so an upper end that is only undecided is never printed as the margin.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from .exact import m_matrix_test, shifted_identity_minus
+from .spec import Spec
+from .xi import SOUND_BOUND, safe_tau
+
+__all__ = ["probe", "scaling_margin"]
+
+
+def _is_m(B, tau: float) -> bool:
+    return m_matrix_test(shifted_identity_minus(np.asarray(B, dtype=float).tolist(), tau))[0]
+
+
+def probe(spec: Spec, formulation: str, scale: float) -> str:
+    """``certified``, ``refuted`` or ``undecided`` for the box scaled by ``scale`` (see the module docstring)."""
+    from .pipeline import chain_bounds  # the engine; imported here so that the module stays light
+
+    name, tau = SOUND_BOUND[formulation], safe_tau(spec)
+    result = chain_bounds(spec, scale=scale)
+    upper = result.bounds[name].upper
+    if _is_m(upper, 1.0) and _is_m(upper, tau):
+        return "certified"
+    if formulation == "product" and not _is_m(result.bounds[name].lower, tau):
+        return "refuted"  # the attained sup of |ΔG·Mo| already fails: so does every sound bound above it
+    return "undecided"
+
+
+def _largest_scale(spec: Spec) -> float:
+    """Masses and inertias must stay positive: relative radii c·s < 1; the payload may reach 0 (c·s ≤ 1)."""
+    unc = spec.uncertainty
+    limits = [1.0 / c for c in (*unc.mass, *unc.inertia) if c > 0]
+    limits += [1.0 / unc.payload] if unc.payload > 0 else []
+    return min(limits) if limits else math.inf
+
+
+def scaling_margin(spec: Spec, formulation: str = "product", tol: float = 0.05,
+                   progress: Callable[[str], None] | None = None) -> dict:
+    """The largest certified scale of the whole inertial-parameter box, to ``tol`` (absolute, on the scale).
+
+    Returns
+    -------
+    dict
+        ``margin`` (the largest scale proved certified; 0 when even a tiny box is not), ``above`` (the smallest
+        scale probed that is not certified), ``above_status`` (``refuted`` or ``undecided``: only a refuted upper
+        end makes the margin exact to ``tol``), ``probes`` (scale -> outcome), ``tol``.
+    """
+    say = progress or (lambda _m: None)
+    s_max = _largest_scale(spec)
+    if not math.isfinite(s_max):
+        return {"margin": None, "above": None, "above_status": "no uncertain inertial parameter", "probes": {},
+                "tol": tol}
+    probes: dict[str, str] = {}
+
+    def outcome(s: float) -> str:
+        say(f"margin ({formulation}): scale {s:.4g}")
+        probes[repr(s)] = probe(spec, formulation, s)
+        return probes[repr(s)]
+
+    lo, hi, hi_status = 0.0, s_max * (1 - 1e-9), None
+    s = min(1.0, hi)
+    while True:
+        status = outcome(s)
+        if status == "certified":
+            lo = s
+            if s >= hi:
+                hi_status = "limit"  # the box cannot grow further: masses would reach zero
+                break
+            s = min(2 * s, hi) if hi_status is None else (lo + hi) / 2
+        else:
+            hi, hi_status = s, status
+            s = (lo + hi) / 2
+        if hi_status is not None and hi - lo <= tol:
+            break
+    return {"margin": lo, "above": hi, "above_status": hi_status, "probes": probes, "tol": tol}
