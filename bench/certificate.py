@@ -26,7 +26,7 @@ def grid_maxima(spec, rays: int = 16, tol: float = 1e-4) -> dict:
         def root(d, t, f=f):
             return maxunc._grid_guess(spec, f, d, t, tol, DENSE)
 
-        front = [(root(d, 1.0), d) for d in maxunc._directions(rays)]
+        front = [(root(d, 1.0), d) for d in maxunc.ray_directions(rays)]
         out[f] = {"uniform": root((1.0, 1.0), 1.0), "uniform_tau": root((1.0, 1.0), tau),
                   "frontier": [[s * d[0], s * d[1]] for s, d in front]}
     return out

@@ -8,24 +8,17 @@ names the file and the field.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from verify.certificate import certificate_hash
+from verify.trust import CertificateRefused, checked_certificate
 
-__all__ = ["ReportInputError", "SimData", "RUN_ARRAYS", "check_certificate", "load_certificate_file", "load_sim"]
+__all__ = ["ReportInputError", "SimData", "RUN_ARRAYS", "load_certificate_file", "load_sim"]
 
 RUN_ARRAYS = ("t", "q", "qdot", "r", "rdot", "rddot", "e", "s", "u", "K", "ee", "ee_ref")
-FORMULATION_KEYS = ("paper", "separated", "product")
-_MATRIX_BOUNDS = ("delta_G", "M_inv", "delta_G_M_o", "abs_delta_G_abs_M_o")
-_REQUIRED = (
-    "schema_version", "spec", "spec_sha256", "box", "bounds", "verdict", "verdict_reason", "xi",
-    "paper_procedure", "gains", "software", "sha256",
-)
 _RUN_KEYS = ("name", "controller", "trajectory", "mass_scale", "in_certified_box", "INE", "INU", "peak_torque",
              "reach_time", "reachability_violations")
 
@@ -43,64 +36,13 @@ def _get(doc: Any, path: str, where: str) -> Any:
     return cur
 
 
-def _matrix(doc: Any, path: str, where: str, nullable: bool = False) -> None:
-    value = _get(doc, path, where)
-    if value is None and nullable:
-        return
-    arr = np.asarray(value, dtype=object)
-    if arr.shape != (2, 2) or not all(isinstance(v, int | float) and math.isfinite(v) for v in arr.ravel()):
-        raise ReportInputError(f"{where}: {path} = {json.dumps(value)[:60]}: expected a 2x2 matrix of finite numbers")
-
-
-def check_certificate(cert: Any, where: str = "certificate") -> None:
-    """Check that ``cert`` has every field the report reads (the verdict itself is re-checked by verify.check)."""
-    if not isinstance(cert, dict):
-        raise ReportInputError(f"{where}: expected a JSON object")
-    for key in _REQUIRED:
-        _get(cert, key, where)
-    if cert["verdict"] not in ("certified", "not_certified", "undecided"):
-        raise ReportInputError(f"{where}: verdict = {json.dumps(cert['verdict'])}: unknown verdict")
-    if cert["sha256"] != certificate_hash(cert):
-        raise ReportInputError(f"{where}: sha256 = {str(cert['sha256'])[:16]}...: does not match the content")
-    for name in _MATRIX_BOUNDS:
-        for part in ("upper", "lower", "gap"):
-            _matrix(cert, f"bounds.{name}.{part}", where)
-        _get(cert, f"bounds.{name}.witness", where)
-        _get(cert, f"bounds.{name}.status", where)
-    for part in ("upper", "lower", "gap", "witness", "status"):
-        _get(cert, f"bounds.delta_G_norm2.{part}", where)
-    for f in FORMULATION_KEYS:
-        _matrix(cert, f"xi.{f}.B", where)
-        _matrix(cert, f"xi.{f}.matrix", where)
-        for part in ("holds", "x", "status", "reason"):
-            _get(cert, f"xi.{f}.m_matrix.{part}", where)
-        _get(cert, f"xi.{f}.symmetric_pd.margin", where)
-        _get(cert, f"xi.{f}.tau.value", where)
-        _get(cert, f"xi.{f}.tau.m_matrix.holds", where)
-        if "max_uncertainty" in cert:  # optional: `verify.bounds --no-max-uncertainty` leaves it out
-            for part in ("uniform", "uniform_tau", "incremental", "frontier"):
-                _get(cert, f"max_uncertainty.{f}.{part}", where)
-        _matrix(cert, f"gains.formulations.{f}.inverse", where, nullable=True)
-    for part in ("delta_G", "M_inv_abs"):
-        _matrix(cert, f"paper_procedure.{part}", where)
-    _get(cert, "paper_procedure.witness", where)
-    _get(cert, "paper_procedure.table1.reproduced_at", where)
-    _get(cert, "paper_procedure.table1.max_abs_diff", where)
-    for part in ("tau", "boundary_layer", "default_formulation"):
-        _get(cert, f"gains.{part}", where)
-
-
 def load_certificate_file(path: str | Path) -> dict[str, Any]:
-    """Read and check a certificate file."""
+    """Read a certificate file that ``python -m verify.check`` passes (:func:`verify.trust.checked_certificate`:
+    schema, hash, exact algebra, witnesses, refutation grid, maximal uncertainty); refuse it otherwise."""
     try:
-        with open(path, encoding="utf-8") as fh:
-            cert = json.load(fh)
-    except OSError as exc:
-        raise ReportInputError(f"{path}: cannot read: {exc.strerror}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ReportInputError(f"{path}: not valid JSON: {str(exc).splitlines()[0]}") from None
-    check_certificate(cert, str(path))
-    return cert
+        return checked_certificate(path)
+    except CertificateRefused as exc:
+        raise ReportInputError(str(exc)) from None
 
 
 @dataclass

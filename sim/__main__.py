@@ -6,7 +6,6 @@ failure -> one line saying where and why, exit 1, nothing written.
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 
@@ -16,20 +15,18 @@ from rich.table import Table
 
 from verify.cli import OneLineParser
 from verify.spec import SpecError, load_spec
+from verify.trust import CertificateRefused, checked_certificate
 
 from .errors import SimError
 from .sweep import Sweep, prepare, run_sweep, write_outputs
 
 
 def _certificate(spec, path):
-    if path is not None:
+    if path is not None:  # a file is used only after verify.check passes it, and only for this design
         try:
-            with open(path, encoding="utf-8") as fh:
-                return json.load(fh)
-        except OSError as exc:
-            raise SimError(f"--cert {path}: cannot read: {exc.strerror}") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise SimError(f"--cert {path}: not valid JSON: {exc}") from None
+            return checked_certificate(path, spec)
+        except CertificateRefused as exc:
+            raise SimError(f"--cert {exc}") from None
     if "proposed" not in spec.simulation.controllers:
         return None
     import verify

@@ -1,6 +1,8 @@
 """Every controller × trajectory × mass case of a spec, and the batch mode for many mass samples.
 
-Library side of ``python -m sim``: :func:`prepare` checks the certificate against the spec and builds the
+Library side of ``python -m sim``: :func:`prepare` checks that the certificate is the spec's design (a file
+is accepted only after :func:`verify.trust.checked_certificate`; one computed in-process needs no re-check) and
+builds the
 references, gain law and baseline gains once; :func:`run_sweep` runs the runs; :func:`write_outputs` writes
 ``DIR/<run>.npz`` and ``DIR/metrics.json`` atomically (each file to a temporary name, then ``os.replace``;
 metrics.json last, so its presence means the set is complete).
@@ -20,7 +22,8 @@ import numpy as np
 from verify.certificate import write_atomic
 from verify.gains import GainError, GainLaw, gain_law
 from verify.model import ArmModel
-from verify.spec import Spec, spec_sha256, spec_to_dict
+from verify.spec import Spec, spec_sha256
+from verify.trust import CertificateRefused, same_design
 
 from .closedloop import ClosedLoop, RunResult
 from .controllers import baseline_gains, control_law
@@ -28,37 +31,9 @@ from .errors import SimError
 from .metrics import run_metrics, torque_floor
 from .trajectories import Reference, reference
 
-__all__ = ["Setup", "Sweep", "prepare", "check_certificate", "run_sweep", "simulate_batch", "write_outputs",
-           "NPZ_ARRAYS"]
+__all__ = ["Setup", "Sweep", "prepare", "run_sweep", "simulate_batch", "write_outputs", "NPZ_ARRAYS"]
 
 NPZ_ARRAYS = ("t", "q", "qdot", "r", "rdot", "rddot", "e", "s", "sdot", "u", "K", "ee", "ee_ref")
-_CERTIFIED_SECTIONS = ("arm", "uncertainty", "controller")
-
-
-def check_certificate(spec: Spec, certificate: dict[str, Any]) -> None:
-    """Refuse a certificate whose hash does not match its content or that was made for another design.
-
-    The sections that the certificate's numbers depend on (arm, uncertainty, controller but for the
-    formulation, which only picks one of the certified gain laws) must equal the spec's; trajectories and
-    simulation settings may differ.
-    """
-    if not isinstance(certificate, dict):
-        raise SimError("certificate: expected a JSON object")
-    if "sha256" in certificate:
-        from verify.certificate import certificate_hash
-
-        if certificate_hash(certificate) != certificate["sha256"]:
-            raise SimError(f"certificate.sha256 = {certificate['sha256']!r}: does not match the content")
-    if "spec" in certificate:
-        mine, theirs = spec_to_dict(spec), dict(certificate["spec"])
-        # the formulation only selects which of the certified gain laws the simulation uses
-        mine["controller"].pop("formulation", None)
-        if isinstance(theirs.get("controller"), dict):
-            theirs["controller"] = {k: v for k, v in theirs["controller"].items() if k != "formulation"}
-        for key in _CERTIFIED_SECTIONS:
-            if theirs.get(key) != mine[key]:
-                raise SimError(f"certificate.spec.{key} = {json.dumps(certificate['spec'].get(key))}: "
-                               f"the certificate was made for another design (spec has {json.dumps(mine[key])})")
 
 
 @dataclass
@@ -82,7 +57,10 @@ def prepare(spec: Spec, certificate: dict[str, Any] | None) -> Setup:
     if "proposed" in spec.simulation.controllers:
         if certificate is None:
             raise SimError("controller 'proposed' needs a certificate")
-        check_certificate(spec, certificate)
+        try:
+            same_design(spec, certificate)
+        except CertificateRefused as exc:
+            raise SimError(str(exc)) from None
         try:
             gains = gain_law(spec, certificate)
         except GainError as exc:

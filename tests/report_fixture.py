@@ -1,7 +1,9 @@
 """TEST FIXTURE ONLY: a synthetic certificate and a synthetic simulation shaped as in notes/CONTRACTS.md.
 
 The numbers are made up (plausible magnitudes, internally consistent metrics) so that the report can be built
-and checked without running the verifier or the simulator. Nothing here is a result.
+and checked without running the verifier or the simulator. Nothing here is a result, and ``verify.check``
+refuses the certificate (so ``reports --cert`` does too): it is for in-process rendering only. It follows the
+certificate schema (tests/test_fixtures.py).
 """
 
 from __future__ import annotations
@@ -58,12 +60,15 @@ def fixture_certificate(verdict: str = "certified") -> dict[str, Any]:
                  "m_matrix": {"holds": ok, "x": [1.0, 1.2] if ok else None, "status": "optimal",
                               "reason": "LP certificate re-checked exactly" if ok else "no x > 0 with ξx > 0"},
                  "symmetric_pd": {"holds": ok, "margin": 0.21 - 0.3 * (not ok), "status": "exact"},
+                 "conditions": {"agree": True, "note": "FIXTURE: both tests give the same answer"},
                  "tau": {"value": tau, "matrix": T.tolist(),
                          "m_matrix": {"holds": ok, "x": [1.0, 1.3] if ok else None, "status": "optimal",
                                       "reason": "-"}}}
         front = [[c, 0.4 - 0.1 * k - 0.3 * c] for c in np.linspace(0.0, 0.5, 11)]
         mu[f] = {"uniform": 0.3 - 0.02 * k, "uniform_tau": 0.29 - 0.02 * k, "incremental": 0.275 - 0.01 * k,
-                 "frontier": [[float(a), float(b)] for a, b in front if b > 0]}
+                 "frontier": [[float(a), float(b)] for a, b in front if b > 0], "tau": tau,
+                 "incremental_step": 0.01, "tol": 1e-4, "undecided": f == "separated",
+                 "undecided_at": ["uniform_tau"] if f == "separated" else []}
         forms[f] = {"matrix": T.tolist(), "inverse": np.linalg.inv(T).tolist() if ok else None, "feasible": ok}
     doc = {
         "schema_version": SCHEMA_VERSION, "spec": spec_to_dict(spec), "spec_sha256": spec_sha256(spec),

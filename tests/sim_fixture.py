@@ -1,4 +1,4 @@
-"""A stand-in gains section for the simulation tests, built from numbers computed here.
+"""A stand-in certificate for the simulation tests, its gains section built from numbers computed here.
 
 The real certificate comes from :mod:`verify`; these tests exercise the gain law and the closed loop, so they
 only need plausible bounds: B = sup |ΔG Mo| (Mo at the same q2) and |M⁻¹| over a grid of the box, inflated by
@@ -9,8 +9,11 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+from report_fixture import fixture_certificate
 
+from verify.certificate import seal
 from verify.model import ArmModel
+from verify.spec import FORMULATIONS, spec_sha256, spec_to_dict
 
 
 def sampled_bounds(spec, n=(21, 21, 181)):
@@ -27,7 +30,9 @@ def sampled_bounds(spec, n=(21, 21, 181)):
 
 
 def gains_certificate(spec, *, B=None, M_inv_upper=None, inverse_scale=1.0, formulation="paper"):
-    """A dict holding just the ``gains`` section (CONTRACTS.md layout) for ``spec``.
+    """A certificate of ``spec`` whose ``gains`` section holds the stand-in numbers, for ``formulation`` only
+    (the other formulations infeasible); the rest is the synthetic report fixture. It follows the schema, but
+    verify.check refuses it: for the gain law and the closed loop in-process only.
 
     ``inverse_scale`` < 1 plants gains that are too small.
     """
@@ -42,6 +47,12 @@ def gains_certificate(spec, *, B=None, M_inv_upper=None, inverse_scale=1.0, form
     entry = {"matrix": matrix.tolist(), "inverse": (inverse_scale * inverse).tolist(), "feasible": True}
     if inverse_scale != 1.0:
         entry["matrix"] = np.linalg.inv(inverse_scale * inverse).tolist()
-    return {"gains": {"tau": ctl.tau, "slope": ctl.tanh_slope, "boundary_layer": ctl.delta,
-                      "c2": spec.uncertainty.mass[1], "default_formulation": "paper",
-                      "M_inv_upper": np.asarray(M_inv_upper).tolist(), "formulations": {formulation: entry}}}
+    off = {"matrix": matrix.tolist(), "inverse": None, "feasible": False}
+    doc = {k: v for k, v in fixture_certificate().items() if k != "sha256"}
+    doc["spec"], doc["spec_sha256"] = spec_to_dict(spec), spec_sha256(spec)
+    doc["gains"] = {"tau": ctl.tau, "slope": ctl.tanh_slope, "boundary_layer": ctl.delta,
+                    "c2": spec.uncertainty.mass[1], "default_formulation": formulation,
+                    "M_inv_upper": np.asarray(M_inv_upper).tolist(),
+                    "formulations": {f: entry if f == formulation else off for f in FORMULATIONS},
+                    "law": "K = (tau I - B)^-1 |phi_hat|", "guarantee": "FIXTURE: sampled, not a proof"}
+    return seal(doc)

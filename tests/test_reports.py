@@ -1,5 +1,6 @@
-"""The report: built by the CLI from a (synthetic, tests/report_fixture.py) certificate and simulation, opened in
-headless Chromium over the DevTools protocol, and its PDF read back with pypdf."""
+"""The report: built by the CLI from a real certificate (tests/certdoc.py) and a synthetic simulation
+(tests/report_fixture.py), opened in headless Chromium over the DevTools protocol, and its PDF read back with
+pypdf."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ import time
 import urllib.request
 from pathlib import Path
 
+import certdoc
 import pytest
 from report_fixture import fixture_certificate, fixture_sim
 
@@ -39,12 +41,17 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
                           timeout=120)
 
 
+# every test here builds on a real certificate (about 20 s to compute): `reports --cert` runs verify.check
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
-    """The report of the fixture, made by the command line as a user would."""
+    """The report of a real certificate (coarse maxima) and the synthetic simulation, made by the command line
+    as a user would."""
     base = tmp_path_factory.mktemp("report")
-    cert = fixture_certificate()
-    (base / "certificate.json").write_text(json.dumps(cert), encoding="utf-8")
+    cert = certdoc.document_with_maxima()
+    certdoc.write(cert, base / "certificate.json")
     metrics = fixture_sim(base / "sim", cert)
     out = base / "out"
     proc = _cli("--out", str(out), "--cert", str(base / "certificate.json"), "--sim", str(base / "sim"))
@@ -243,9 +250,12 @@ def test_claims_are_computed_from_the_data(built):
     assert _finding(rows, "Eq (4): n1")[0]["c"] == "bad"
     assert _finding(rows, "Eq (11)")[0]["c"] == "bad"
     assert _finding(rows, "Eq (3)-(4): M(q)")[0]["c"] == "ok"
-    # Table I: the fixture's procedure reproduces the printed ΔG; move it and the finding turns.
+    # Table I: the procedure's maximiser of ‖ΔG‖₂ is not where the printed ΔG is met (README); put the printed
+    # values in its place and the finding turns, move them by 1e-3 and it turns back.
     cert = copy.deepcopy(built["cert"])
-    assert _finding(paper_claims(cert, None), "Table I: ΔG")[0]["c"] == "ok"
+    assert _finding(paper_claims(cert, None), "Table I: ΔG")[0]["c"] == "bad"
+    cert["paper_procedure"]["delta_G"] = copy.deepcopy(cert["paper_procedure"]["table1"]["delta_G"])
+    assert _finding(paper_claims(seal(cert), None), "Table I: ΔG")[0]["c"] == "ok"
     cert["paper_procedure"]["delta_G"][1][1] += 1e-3
     assert _finding(paper_claims(seal(cert), None), "Table I: ΔG")[0]["c"] == "bad"
 

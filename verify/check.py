@@ -13,13 +13,21 @@ Nothing here trusts the code that wrote the certificate, and nothing imports Cas
 * tanh(slope·δ) − 2⁻⁴⁸ ≤ τ ≤ tanh(slope·δ) rigorously (the gains are sized for at most what the smoothed law
   delivers, and a smaller τ would refute designs falsely);
 * the verdict follows from the above, and the gains section repeats the same matrices;
-* refutation only: on a grid of the real box (corners included) no stored upper bound is provably exceeded.
+* refutation only: on a grid of the real box (corners included) no stored upper bound is provably exceeded;
+* ``max_uncertainty`` (sound formulations): each reported maximum c is certified by the stored bounds when c
+  lies inside the spec's box and they pass at c (the sups grow with the box), else it needs ``--rederive``
+  (bounds recomputed at c); each is refuted at c + tol (the next step for the incremental loop) by values
+  attained in that box, evaluated in ball arithmetic — unless the certificate marks it undecided above. The
+  ``paper`` formulation's maxima are a procedure's answers (a maximiser found by branch and bound), not bounds:
+  they are not re-checked.
 
 What this cannot prove from the stored numbers alone is that each upper bound holds at *every* point of the
 box: that is the interval computation. ``--rederive`` recomputes the sound bounds with :mod:`verify.bounds`
 (imports CasADi) and requires every stored upper bound to be at least the recomputed one.
 
-Exit status 0 valid, 1 invalid (one line per failure), 2 unreadable.
+Exit status 0 valid, 1 invalid (one line per failure), 2 unreadable. ``--json`` prints one JSON object instead
+(``status``, ``failures``, ``checked``, ``not_checked``, ``sha256``, ``verdict``, ``line``), for programs such as
+:mod:`verify.trust`.
 """
 
 from __future__ import annotations
@@ -44,7 +52,7 @@ from .exact import (
 )
 from .schema import schema_errors
 
-__all__ = ["PointMassArm", "check_certificate", "main"]
+__all__ = ["PointMassArm", "check_certificate", "check_max_uncertainty", "main", "ray_directions"]
 
 FORMULATIONS = ("paper", "separated", "product")
 SOUND_BOUND = {"separated": "abs_delta_G_abs_M_o", "product": "delta_G_M_o"}
@@ -56,6 +64,11 @@ PRECISION_BITS = 200
 PAPER_REL_TOL = 1e-6
 SPOT_GRID = (5, 5, 17)  # points per axis of the refutation grid (δm1, δm2, q2)
 B_REL_TOL = 1e-12
+# where the attained values that refute a maximum at c + tol are looked for: (δm1, δm2) on this grid (corners
+# and centre), q2 on a uniform grid, then the best q2 of each entry refined by golden-section search
+REFUTE_MASS_GRID = 3
+REFUTE_Q2_GRID = 61
+REFUTE_REFINE_STEPS = 40
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -67,13 +80,17 @@ class PointMassArm:
     def __init__(self, lengths, masses):
         self.L1, self.L2 = (arb(float(v)) for v in lengths)
         self.nominal = tuple(arb(float(v)) for v in masses)
+        self.floats = tuple(float(v) for v in lengths), tuple(float(v) for v in masses)
 
-    def M(self, m1: arb, m2: arb, q2: arb):
-        L1, L2, c = self.L1, self.L2, q2.cos()
+    @staticmethod
+    def _M(L1, L2, m1, m2, c):
         m11 = L1 * L1 * (m1 + m2) + L2 * L2 * m2 + 2 * L1 * L2 * m2 * c
         m12 = L2 * L2 * m2 + L1 * L2 * m2 * c
         m22 = L2 * L2 * m2
         return [[m11, m12], [m12, m22]]
+
+    def M(self, m1: arb, m2: arb, q2: arb):
+        return self._M(self.L1, self.L2, m1, m2, q2.cos())
 
     @staticmethod
     def inv(A):
@@ -84,15 +101,8 @@ class PointMassArm:
     def mul(A, B):
         return [[A[i][0] * B[0][j] + A[i][1] * B[1][j] for j in range(2)] for i in range(2)]
 
-    def matrices(self, x, q2_for_M_o=None) -> dict[str, list]:
-        """All box matrices at x = (δm1, δm2, q2); Mo at ``q2_for_M_o`` when given, else at q2.
-
-        M⁻¹ = (Mo + δM(q2))⁻¹ and ΔG = M⁻¹ − Mo⁻¹, so with Mo frozen these are the paper's G + ΔG and ΔG.
-        """
-        ctx.prec = PRECISION_BITS
-        dm1, dm2, q2 = (arb(float(v)) for v in x)
-        M_o = self.M(*self.nominal, q2 if q2_for_M_o is None else arb(q2_for_M_o))
-        dM = self.M(dm1, dm2, q2)  # M is linear in the masses: δM = M(q2; δm)
+    def _box_matrices(self, M_o, dM, sqrt) -> dict[str, list]:
+        # M⁻¹ = (Mo + δM(q2))⁻¹ and ΔG = M⁻¹ − Mo⁻¹
         M_inv = self.inv([[M_o[i][j] + dM[i][j] for j in range(2)] for i in range(2)])
         G = self.inv(M_o)
         dG = [[M_inv[i][j] - G[i][j] for j in range(2)] for i in range(2)]
@@ -105,8 +115,27 @@ class PointMassArm:
             "delta_G_M_o": self.mul(dG, M_o),
             "abs_delta_G_abs_M_o": self.mul(absm(dG), absm(M_o)),
             # ‖ΔG‖₂ of the symmetric ΔG: |mean of the eigenvalues| + their half-spread
-            "delta_G_norm2": abs(mean) + _sqrt_nonneg(half * half + dG[0][1] * dG[0][1]),
+            "delta_G_norm2": abs(mean) + sqrt(half * half + dG[0][1] * dG[0][1]),
         }
+
+    def matrices(self, x, q2_for_M_o=None) -> dict[str, list]:
+        """All box matrices at x = (δm1, δm2, q2) in balls; Mo at ``q2_for_M_o`` when given, else at q2.
+
+        With Mo frozen these are the paper's G + ΔG and ΔG.
+        """
+        ctx.prec = PRECISION_BITS
+        dm1, dm2, q2 = (arb(float(v)) for v in x)
+        M_o = self.M(*self.nominal, q2 if q2_for_M_o is None else arb(q2_for_M_o))
+        dM = self.M(dm1, dm2, q2)  # M is linear in the masses: δM = M(q2; δm)
+        return self._box_matrices(M_o, dM, _sqrt_nonneg)
+
+    def float_matrices(self, x) -> dict[str, list]:
+        """The same in binary64 (Mo at q2): fast, not rigorous; only to look for good points."""
+        (L1, L2), nominal = self.floats
+        c = math.cos(float(x[2]))
+        M_o = self._M(L1, L2, *nominal, c)
+        dM = self._M(L1, L2, float(x[0]), float(x[1]), c)
+        return self._box_matrices(M_o, dM, lambda v: math.sqrt(max(v, 0.0)))
 
 
 def _sqrt_nonneg(v: arb) -> arb:
@@ -323,11 +352,197 @@ def _expected_verdict(doc, holds) -> str:
     return "undecided"
 
 
-def check_certificate(doc: Any) -> list[str]:
-    """All failures found in a loaded certificate, one line each; empty when it is valid."""
+# --------------------------------------------------------------------------------------------------------------
+# the maximal-uncertainty claims
+# --------------------------------------------------------------------------------------------------------------
+def ray_directions(rays: int) -> list[tuple[float, float]]:
+    """Directions d (max_i d_i = 1) of the frontier rays, angles evenly spaced in [0, π/2], both axes included
+    (one ray: the diagonal). :mod:`verify.maxunc` searches along these; this module re-checks what it found."""
+    angles = [math.pi / 4] if rays == 1 else [k * (math.pi / 2) / (rays - 1) for k in range(rays)]
+    out = []
+    for a in angles:
+        cs, sn = math.cos(a), math.sin(a)
+        m = max(cs, sn)
+        out.append((cs / m, sn / m))
+    return out
+
+
+def _real_box_at(doc, c) -> list[tuple[Fraction, Fraction]]:
+    """The real box |δm_i| ≤ c_i·M̃_i, q2 over the spec's range, in exact rationals."""
+    spec = doc["spec"]
+    out = []
+    for i in range(2):
+        half = Fraction(float(c[i])) * Fraction(spec["arm"]["masses"][i])
+        out.append((-half, half))
+    lo, hi = spec["uncertainty"]["q2"]
+    return [*out, (Fraction(lo), Fraction(hi))]
+
+
+def _lower(ball: arb) -> float:
+    """A float ≤ |ball| (0 at least): a value that is attained, rounded down."""
+    return max(0.0, math.nextafter(float(abs(ball).lower()), -math.inf))
+
+
+def _attained(arm: PointMassArm, real_box, name: str) -> list[list[float]]:
+    """Values of |``name``| attained in the real box, entry by entry, rounded down.
+
+    Each entry's best point of a grid ((δm1, δm2) corners and centre × uniform q2) is refined along q2 by
+    golden-section search, both in binary64; the value returned is the lower end of a ball-arithmetic evaluation
+    at the point found, a point of the box, so it is attained (only the search for good points is heuristic:
+    it can miss, never overstate).
+    """
+    masses = [_inner_floats(lo, hi, REFUTE_MASS_GRID) for lo, hi in real_box[:2]]
+    qs = _inner_floats(*real_box[2], REFUTE_Q2_GRID)
+    best: dict[tuple[int, int], tuple[float, tuple[float, float, float]]] = {}
+    for x in ((a, b, q) for a in masses[0] for b in masses[1] for q in qs):
+        try:
+            mat = arm.float_matrices(x)[name]
+        except ZeroDivisionError:  # a singular point: no value there, look elsewhere
+            continue
+        for i in range(2):
+            for j in range(2):
+                if abs(mat[i][j]) > best.get((i, j), (-1.0,))[0]:
+                    best[(i, j)] = (abs(mat[i][j]), x)
+    h = (qs[-1] - qs[0]) / max(len(qs) - 1, 1)
+    out = [[0.0, 0.0], [0.0, 0.0]]
+    for (i, j), (v, (a, b, q)) in best.items():
+        lo, hi = max(qs[0], q - h), min(qs[-1], q + h)
+
+        def value(t, a=a, b=b, i=i, j=j):
+            try:
+                return abs(arm.float_matrices((a, b, t))[name][i][j])
+            except ZeroDivisionError:
+                return -1.0
+
+        g = (math.sqrt(5) - 1) / 2
+        for _ in range(REFUTE_REFINE_STEPS if hi > lo else 0):
+            t1, t2 = hi - g * (hi - lo), lo + g * (hi - lo)
+            if value(t1) >= value(t2):
+                hi = t2
+            else:
+                lo = t1
+        t = min(max((lo + hi) / 2, qs[0]), qs[-1])
+        x = (a, b, t) if value(t) >= v else (a, b, q)
+        out[i][j] = _lower(arm.matrices(x)[name][i][j])  # the rigorous value at the point found
+    return out
+
+
+def _claims(e: dict, tau: float, r: _Report, where: str):
+    """(name, c, test, τ, next c) of every maximum stored for one formulation; next c is where it is refuted."""
+    tol, step = e.get("tol"), e.get("incremental_step")
+    out = []
+    for key, t in (("uniform", 1.0), ("uniform_tau", tau)):
+        s = e[key]
+        out.append((key, (s, s), "m_matrix", t, None if tol is None else (s + tol, s + tol)))
+    for k, (pt, d) in enumerate(zip(e["frontier"], ray_directions(len(e["frontier"])), strict=True)):
+        s = pt[0] if d[0] == 1.0 else pt[1]
+        if r.require(list(pt) == [s * d[0], s * d[1]],
+                     f"{where}.frontier[{k}] = {pt} is not on ray {k} of {len(e['frontier'])}"):
+            nxt = None if tol is None else ((s + tol) * d[0], (s + tol) * d[1])
+            out.append((f"frontier[{k}]", (s * d[0], s * d[1]), "m_matrix", 1.0, nxt))
+    v = e["incremental"]
+    out.append(("incremental", (v, v), "symmetric_pd", 1.0, None if step is None else (v + step, v + step)))
+    return out
+
+
+def check_max_uncertainty(doc, r: _Report, bounds_at=None) -> dict[str, int] | None:
+    """Check the ``max_uncertainty`` section (if any); return how many claims were decided how.
+
+    ``bounds_at(c, name)`` -> (upper, lower) or None, when given, recomputes sound bounds at c (``--rederive``).
+    Counts: ``certified_stored`` (by the stored bounds), ``certified_rederived``, ``not_rederived``, ``refuted``
+    (at c + tol, or c + tol ≥ 1), ``undecided`` (marked undecided above and not refuted here), ``paper`` (the
+    procedure's answers, not re-checked).
+    """
+    mu = doc.get("max_uncertainty")
+    if mu is None:
+        return None
+    counts = dict.fromkeys(("certified_stored", "certified_rederived", "not_rederived", "refuted", "undecided",
+                            "paper", "no_tol"), 0)
+    spec, tau = doc["spec"], doc["gains"]["tau"]
+    c_spec = spec["uncertainty"]["mass"]
+    arm = PointMassArm(spec["arm"]["lengths"], spec["arm"]["masses"])
+    tests = {"m_matrix": m_matrix_test, "symmetric_pd": symmetric_pd_test}
+    attained: dict[tuple, list] = {}
+    for f in FORMULATIONS:
+        e, where = mu[f], f"max_uncertainty.{f}"
+        r.require(e.get("tau", tau) == tau, f"{where}.tau = {e.get('tau')!r} is not gains.tau = {tau!r}")
+        if f not in SOUND_BOUND:
+            counts["paper"] += 2 + len(e["frontier"]) + 1
+            continue
+        name = SOUND_BOUND[f]
+        marked = set(e["undecided_at"]) if "undecided_at" in e else None
+        for key, c, test, t, nxt in _claims(e, tau, r, where):
+            what = f"{where}.{key} = {c[0]!r}" + (f", {c[1]!r}" if c[0] != c[1] else "")
+            holds = lambda B, test=test, t=t: tests[test](shifted_identity_minus(B, t))[0]  # noqa: E731
+            if not r.require(0 <= min(c) and max(c) < 1, f"{what}: outside [0, 1)"):
+                continue
+            def attained_at(c, name=name):
+                if c not in attained:
+                    attained[c] = {}
+                if name not in attained[c]:
+                    attained[c][name] = _attained(arm, _real_box_at(doc, c), name)
+                return attained[c][name]
+
+            # a value claimed certified must not be refuted by values attained at it (cheap, catches a raised c)
+            if max(c) > 0 and not r.require(holds(attained_at(c)), f"{what}: claimed certified, but values "
+                                                                   "attained in that box refute it"):
+                continue
+            # certified at c: B = 0 at c = 0; the stored bounds hold for any box inside the spec's
+            if max(c) == 0:
+                counts["certified_stored"] += 1
+            elif c[0] <= c_spec[0] and c[1] <= c_spec[1] and holds(doc["bounds"][name]["upper"]):
+                counts["certified_stored"] += 1
+            elif bounds_at is not None:
+                fresh = bounds_at(c, name)
+                if r.require(fresh is not None and holds(fresh[0]),
+                             f"{what}: not certified by the sound bounds re-derived at it"):
+                    counts["certified_rederived"] += 1
+            else:
+                counts["not_rederived"] += 1
+            # refuted just beyond: values attained in the box at c + tol (monotone: the box only grows)
+            if nxt is None:
+                counts["no_tol"] += 1
+                continue
+            if max(nxt) >= 1:
+                counts["refuted"] += 1
+                continue
+            refuted = not holds(attained_at(nxt))
+            if not refuted and bounds_at is not None:
+                fresh = bounds_at(nxt, name)
+                refuted = fresh is not None and not holds(fresh[1])
+            if refuted:
+                counts["refuted"] += 1
+            elif (key in marked) if marked is not None else bool(e.get("undecided")):
+                counts["undecided"] += 1
+            else:
+                r.require(False, f"{what}: not refuted at {list(nxt)} (c + tol), yet not marked undecided"
+                                 + ("" if bounds_at is not None else " (--rederive may refute it)"))
+    return counts
+
+
+def _max_uncertainty_note(counts: dict[str, int] | None, rederived: bool) -> str:
+    """What the maximal-uncertainty check did and did not do, for the ``valid`` line."""
+    if counts is None:
+        return "max_uncertainty: none stored"
+    parts = [f"{counts['refuted']} refuted at c+tol checked"]
+    if counts["undecided"]:
+        parts.append(f"{counts['undecided']} undecided above (marked)")
+    certified = counts["certified_stored"] + counts["certified_rederived"]
+    parts.append(f"{certified} certified" + (" by bounds re-derived at them or the stored ones" if rederived
+                                              else " by the stored bounds"))
+    if counts["not_rederived"]:
+        parts.append(f"{counts['not_rederived']} certified values not re-derived (use --rederive)")
+    if counts["no_tol"]:
+        parts.append(f"{counts['no_tol']} not refuted (no tol stored)")
+    parts.append(f"paper: {counts['paper']} values of a procedure, not re-checked")
+    return "max_uncertainty: " + ", ".join(parts)
+
+
+def examine(doc: Any, bounds_at=None) -> tuple[list[str], dict[str, int] | None]:
+    """(failures, maximal-uncertainty counts) of a loaded certificate; see :func:`check_certificate`."""
     errors = schema_errors(doc)
     if errors:
-        return errors
+        return errors, None
     r = _Report()
     r.require(doc["sha256"] == certificate_hash(doc), "sha256 does not match the content (edited by hand?)")
     r.require(doc["spec_sha256"] == _spec_hash(doc["spec"]), "spec_sha256 does not match the spec")
@@ -340,7 +555,13 @@ def check_certificate(doc: Any) -> list[str]:
     expected = _expected_verdict(doc, holds)
     r.require(doc["verdict"] == expected, f"verdict {doc['verdict']!r} does not follow from the numbers "
                                           f"(expected {expected!r})")
-    return r.failures
+    counts = check_max_uncertainty(doc, r, bounds_at) if not r.failures else None
+    return r.failures, counts
+
+
+def check_certificate(doc: Any) -> list[str]:
+    """All failures found in a loaded certificate, one line each; empty when it is valid."""
+    return examine(doc)[0]
 
 
 def _load(path: str) -> Any:
@@ -379,34 +600,90 @@ def rederive(doc: Any) -> list[str]:
     return failures
 
 
+def bounds_at_rederived(doc: Any):
+    """A function (c, name) -> (upper, lower) of sound bounds recomputed with :mod:`verify.bounds` (CasADi) at
+    mass uncertainty c for the certificate's spec, or None when undecided within the budget (``--rederive``)."""
+    import functools
+
+    from .bounds import BoundsError, compute_bounds  # CasADi: only for this optional check
+    from .spec import spec_from_dict
+
+    spec = spec_from_dict(doc["spec"])
+
+    @functools.cache
+    def at(c: tuple[float, float], name: str):
+        try:
+            b = compute_bounds(spec.replace_uncertainty(*c), [name])[name]
+        except BoundsError:
+            return None
+        as_list = lambda m: m.tolist() if hasattr(m, "tolist") else m  # noqa: E731
+        return as_list(b.upper), as_list(b.lower)
+
+    return at
+
+
+def _answer(status: str, path: str, failures=(), doc=None, line: str = "", checked=(), not_checked=()) -> dict:
+    return {"status": status, "path": path, "failures": list(failures), "checked": list(checked),
+            "not_checked": list(not_checked), "line": line,
+            "sha256": doc.get("sha256") if isinstance(doc, dict) else None,
+            "verdict": doc.get("verdict") if isinstance(doc, dict) else None}
+
+
 def main(argv: list[str] | None = None) -> int:
-    """CLI: ``python -m verify.check CERT.json [--rederive]``; exit 0 valid, 1 invalid, 2 unreadable."""
+    """CLI: ``python -m verify.check CERT.json [--rederive] [--json]``; exit 0 valid, 1 invalid, 2 unreadable."""
     argv = sys.argv[1:] if argv is None else argv
     flags = {a for a in argv if a.startswith("--")}
     paths = [a for a in argv if not a.startswith("--")]
-    if len(paths) != 1 or flags - {"--rederive"}:
-        print("usage: python -m verify.check CERT.json [--rederive]", file=sys.stderr)
+    if len(paths) != 1 or flags - {"--rederive", "--json"}:
+        print("usage: python -m verify.check CERT.json [--rederive] [--json]", file=sys.stderr)
         return 2
-    path = paths[0]
+    path, as_json, again = paths[0], "--json" in flags, "--rederive" in flags
+
+    def say(answer: dict, code: int) -> int:
+        if as_json:
+            print(json.dumps(answer, ensure_ascii=True))
+        elif answer["status"] == "unreadable":
+            print(answer["line"], file=sys.stderr)
+        elif answer["failures"]:
+            for line in answer["failures"]:
+                print(f"invalid: {line}")
+        else:
+            print(answer["line"])
+        return code
+
     try:
         doc = _load(path)
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc).splitlines()[0]
-        print(f"unreadable: {path}: {reason}", file=sys.stderr)
-        return 2
+        return say(_answer("unreadable", path, [reason], line=f"unreadable: {path}: {reason}"), 2)
+    counts = None
     try:
-        failures = check_certificate(doc)
-    except (KeyError, TypeError, ValueError, IndexError, ZeroDivisionError, OverflowError) as exc:
+        failures, counts = examine(doc)
+        if not failures and again:
+            failures = rederive(doc)
+            if not failures:
+                failures, counts = examine(doc, bounds_at_rederived(doc))
+    except (KeyError, TypeError, ValueError, IndexError, ZeroDivisionError, OverflowError, RecursionError) as exc:
         failures = [f"malformed certificate: {type(exc).__name__}: {exc}"]
-    if not failures and "--rederive" in flags:
-        failures = rederive(doc)
     if failures:
-        for line in failures:
-            print(f"invalid: {line}")
-        return 1
-    how = "; bounds re-derived" if "--rederive" in flags else ""
-    print(f"valid: {path}: verdict {doc['verdict']}, sha256 {doc['sha256'][:16]}...{how}")
-    return 0
+        return say(_answer("invalid", path, failures, doc), 1)
+    checked = ["schema", "hash", "box", "witnesses (arb)", "exact xi algebra", "refutation grid", "verdict"]
+    not_checked = []
+    if again:
+        checked.append("bounds re-derived")
+    else:
+        not_checked.append("bounds hold over the whole box (use --rederive)")
+    note = _max_uncertainty_note(counts, again)
+    if counts is not None:
+        checked.append("max_uncertainty")
+        if counts["not_rederived"]:
+            not_checked.append("max_uncertainty certified values (use --rederive)")
+        not_checked.append("max_uncertainty of paper (a procedure)")
+    line = (f"valid: {path}: verdict {doc['verdict']}, sha256 {doc['sha256'][:16]}...; checked: hash, exact xi "
+            f"algebra, witnesses (arb), refutation grid" + ("; bounds re-derived" if again else
+                                                              "; bounds not re-derived (use --rederive)")
+            + f"; {note}")
+    return say(_answer("valid", path, [], doc, line, checked, not_checked), 0)
 
 
 if __name__ == "__main__":

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bounds import BoundsError, box_of, compute_bounds
-from .check import PointMassArm
+from .check import PointMassArm, ray_directions
 from .exact import m_matrix_test, shifted_identity_minus, symmetric_pd_test
 from .spec import FORMULATIONS, Spec
 from .xi import SOUND_BOUND, paper_procedure, safe_tau
@@ -229,18 +229,9 @@ def _grid_guess(spec: Spec, f: str, direction, tau: float, tol: float, grid, tes
     return (lo + hi) / 2
 
 
-def _directions(rays: int) -> list[tuple[float, float]]:
-    angles = [math.pi / 4] if rays == 1 else [k * (math.pi / 2) / (rays - 1) for k in range(rays)]
-    out = []
-    for a in angles:
-        cs, sn = math.cos(a), math.sin(a)
-        m = max(cs, sn)
-        out.append((cs / m, sn / m))
-    return out
-
-
-def _incremental(oracle: _Oracle, f: str, guess: float) -> float:
-    """The paper's loop: c = step, 2·step, ... while the symmetric part of ξ is PD; the last c that passed."""
+def _incremental(oracle: _Oracle, f: str, guess: float) -> tuple[float, bool]:
+    """The paper's loop: c = step, 2·step, ... while the symmetric part of ξ is PD: (the last c that passed,
+    whether the loop stopped at an undecided step rather than a refuted one)."""
     step = oracle.settings.step
     if f in SOUND_BOUND:  # one bound near the end certifies every earlier step (downward closed)
         k = int(guess / step)
@@ -249,10 +240,11 @@ def _incremental(oracle: _Oracle, f: str, guess: float) -> float:
     last, k = 0.0, 1
     while k * step < 1:
         c = round(k * step, 12)
-        if oracle.decide(f, (c, c), 1.0, "symmetric_pd") is not True:
-            break
+        d = oracle.decide(f, (c, c), 1.0, "symmetric_pd")
+        if d is not True:
+            return last, d is None
         last, k = c, k + 1
-    return last
+    return last, False
 
 
 def max_uncertainty(spec: Spec, rays: int = 16, tol: float = 1e-4, progress: bool = False,
@@ -273,20 +265,20 @@ def max_uncertainty(spec: Spec, rays: int = 16, tol: float = 1e-4, progress: boo
     dict
         Per formulation: ``uniform`` (c1 = c2 = c, τ = 1), ``uniform_tau`` (same for τ of the spec),
         ``incremental`` (the paper's loop), ``frontier`` ([[c1, c2], ...] certified, one per ray), and
-        ``tau``, ``incremental_step``, ``undecided`` (True when an undecided probe ended a search early).
+        ``tau``, ``incremental_step``, ``tol`` (each maximum c is certified and c + tol is not: refuted, or
+        undecided), ``undecided_at`` (the maxima whose search an undecided probe ended, e.g. ``"uniform"``,
+        ``"frontier[3]"``: certified lower bounds only) and ``undecided`` (that list is not empty).
     """
     base = settings or SearchSettings()
     st = dataclasses.replace(base, tol=tol, rays=rays)
     tau = safe_tau(spec)
-    directions = _directions(st.rays)
+    directions = ray_directions(st.rays)
     total = len(FORMULATIONS) * (len(directions) + 3)
     bar = _progress_bar(progress, total)
     oracle = _Oracle(spec, st)
     out = {}
     with bar:
         for f in FORMULATIONS:
-            undecided = False
-
             def along(d, t, f=f):
                 guess = _grid_guess(spec, f, d, t, st.tol, st.grid)
                 s, und = _bracket(lambda s: oracle.decide(f, (s * d[0], s * d[1]), t), guess, st.tol)
@@ -295,17 +287,18 @@ def max_uncertainty(spec: Spec, rays: int = 16, tol: float = 1e-4, progress: boo
 
             uniform, u1 = along((1.0, 1.0), 1.0)
             uniform_tau, u2 = along((1.0, 1.0), tau)
-            frontier = []
-            undecided = u1 or u2
-            for d in directions:
+            frontier, undecided_at = [], [k for k, u in (("uniform", u1), ("uniform_tau", u2)) if u]
+            for k, d in enumerate(directions):
                 s, und = along(d, 1.0)
                 frontier.append([s * d[0], s * d[1]])
-                undecided = undecided or und
+                undecided_at += [f"frontier[{k}]"] if und else []
             pd_guess = _grid_guess(spec, f, (1.0, 1.0), 1.0, st.step / 10, st.grid, "symmetric_pd")
-            incremental = _incremental(oracle, f, pd_guess)
+            incremental, und = _incremental(oracle, f, pd_guess)
+            undecided_at += ["incremental"] if und else []
             bar.advance(f)
             out[f] = {"uniform": uniform, "uniform_tau": uniform_tau, "incremental": incremental,
-                      "frontier": frontier, "tau": tau, "incremental_step": st.step, "undecided": undecided}
+                      "frontier": frontier, "tau": tau, "incremental_step": st.step, "tol": st.tol,
+                      "undecided": bool(undecided_at), "undecided_at": undecided_at}
     return out
 
 
