@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from reports.fmt import flag, num, pct, sci, vec
+from verify.certificate import maximum_text, undecided_maxima
 from verify.model import ArmModel
 from verify.xi import TABLE1
 
@@ -202,13 +203,16 @@ def _uncertainty_rows(cert: dict[str, Any]) -> list[Row]:
         return [["27 % claim", "feasible gains up to 27 % in both link masses",
                  "the certificate was made without the maximal-uncertainty search", flag("not checked", None)]]
     for f, mu in cert["max_uncertainty"].items():
-        certified = mu["uniform"] >= PAPER_UNCERTAINTY
+        # an undecided maximum is a certified lower bound: below 27 % it decides nothing
+        certified = (True if mu["uniform"] >= PAPER_UNCERTAINTY else
+                     None if "uniform" in undecided_maxima(mu) else False)
         rows.append([f"27 % claim ({f}): certified", "feasible gains up to 27 % in both link masses",
-                     f"largest certified uniform c = {pct(mu['uniform'])} (with τ: {pct(mu['uniform_tau'])})",
-                     flag("holds" if certified else "does not hold", certified)])
+                     f"largest certified uniform c = {maximum_text(mu, 'uniform', pct)} (with τ: "
+                     f"{maximum_text(mu, 'uniform_tau', pct)})",
+                     flag({True: "holds", False: "does not hold", None: "undecided"}[certified], certified)])
         procedure = abs(mu["incremental"] - PAPER_UNCERTAINTY) < 0.005
         rows.append([f"27 % claim ({f}): the paper's procedure", "the three-step procedure gives 27 %",
-                     f"the incremental procedure stops at {pct(mu['incremental'])}",
+                     f"the incremental procedure stops at {maximum_text(mu, 'incremental', pct)}",
                      flag("reproduced" if procedure else "not reproduced", procedure)])
     return rows
 

@@ -11,7 +11,8 @@ from typing import Any
 from reports.claims import PAPER_TABLE1, paper_claims
 from reports.data import SimData
 from reports.fmt import angle, flag, mat, num, para, pct, sci, table, vec
-from verify.certificate import certificate_hash
+from sim.metrics import box_label
+from verify.certificate import certificate_hash, frontier_text, maximum_text
 
 __all__ = ["VERDICT_LABEL", "FIGURE_CAPTIONS", "build_content", "has_gains", "number_blocks", "mass_label"]
 
@@ -42,7 +43,8 @@ def _verdict(cert: dict[str, Any]) -> dict[str, Any]:
         mu = cert.get("max_uncertainty", {}).get(f, {})
         rows.append([f, flag(_yn(xi["m_matrix"]["holds"]), xi["m_matrix"]["holds"]),
                      flag(_yn(xi["tau"]["m_matrix"]["holds"]), xi["tau"]["m_matrix"]["holds"]),
-                     pct(mu.get("uniform")), pct(mu.get("uniform_tau")), pct(mu.get("incremental"))])
+                     *(maximum_text(mu, k, pct) if mu else pct(None)
+                       for k in ("uniform", "uniform_tau", "incremental"))])
     return {
         "kind": "verdict",
         "status": cert["verdict"],
@@ -161,11 +163,13 @@ def _uncertainty(cert: dict[str, Any]) -> list[dict[str, Any]]:
         return [para("Not computed: the certificate was made without the maximal-uncertainty search.")]
     rows = []
     for f, mu in cert["max_uncertainty"].items():
-        rows.append([f, pct(mu["uniform"]), pct(mu["uniform_tau"]), pct(mu["incremental"]),
-                     str(len(mu["frontier"]))])
+        rows.append([f, *(maximum_text(mu, k, pct) for k in ("uniform", "uniform_tau", "incremental")),
+                     frontier_text(mu)])
     return [
         para("Uniform: the largest c with c1 = c2 = c certified; incremental: the paper's three-step procedure "
-             "(‖ΔG‖₂ with Mo at π/2, then ξ symmetric PD); frontier: certified (c1, c2) pairs."),
+             "(‖ΔG‖₂ with Mo at π/2, then ξ symmetric PD); frontier: certified (c1, c2) pairs. "
+             "“≥ c (undecided above)”: c is certified, but the search above it met a box that could be neither "
+             "certified nor refuted, so the maximum may be larger."),
         table("tab-maxunc", "Maximal uncertainty by formulation",
               ["Formulation", "Uniform c", "Uniform c (τ)", "Incremental", "Frontier points"], rows),
         {"kind": "figure", "name": "frontier",
@@ -211,7 +215,7 @@ def _simulation(cert: dict[str, Any], sim: SimData | None, trajectories: list[st
         floor = _floor(sim.metrics, m)
         ratio = m["INU"] / floor if floor else None
         rows.append([m["trajectory"], m["controller"], mass_label(m["mass_scale"]),
-                     "yes" if m["in_certified_box"] else "no", num(m["INE"]), num(m["INU"]), num(floor),
+                     box_label(m), num(m["INE"]), num(m["INU"]), num(floor),
                      num(ratio), num(m["peak_torque"][0]), num(m["peak_torque"][1]),
                      f"{_tag(m['reach_time'][0])}, {_tag(m['reach_time'][1])}",
                      flag(str(m["reachability_violations"]),

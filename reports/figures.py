@@ -17,6 +17,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from reports.data import SimData  # noqa: E402
+from reports.fmt import pct  # noqa: E402
+from verify.certificate import maximum_text  # noqa: E402
 
 __all__ = ["FIGURE_NAMES", "draw_all", "inline_svg"]
 
@@ -71,7 +73,7 @@ def _frontier(cert: dict[str, Any]) -> str:
         pts = np.asarray(sorted(mu["frontier"]), dtype=float).reshape(-1, 2)
         st = dict(_FORMULATION_STYLES.get(f, _CASE_STYLES[3]))
         if pts.size:
-            ax.plot(100 * pts[:, 0], 100 * pts[:, 1], label=f"{f} (uniform {100 * mu['uniform']:.2f} %)",
+            ax.plot(100 * pts[:, 0], 100 * pts[:, 1], label=f"{f} (uniform {maximum_text(mu, 'uniform', pct)})",
                     markersize=3.5, markerfacecolor="white", markevery=max(1, len(pts) // 12), **st)
             top = max(top, float(pts.max()))
     ax.plot([0, 100 * top * 1.05], [0, 100 * top * 1.05], color="#9a9a9a", linestyle=":", linewidth=0.8,

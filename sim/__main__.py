@@ -18,6 +18,7 @@ from verify.spec import SpecError, load_spec
 from verify.trust import CertificateRefused, checked_certificate
 
 from .errors import SimError
+from .metrics import box_label
 from .sweep import Sweep, prepare, run_sweep, write_outputs
 
 
@@ -46,7 +47,8 @@ def _table(sweep: Sweep) -> Table:
     for col in ("run", "in box", "INE", "INU", "peak |u1|", "peak |u2|", "reach t1", "reach t2", "violations"):
         table.add_column(col, justify="left" if col == "run" else "right")
     for m in sweep.metrics:
-        table.add_row(m["name"], "yes" if m["in_certified_box"] else "[bold red]NO[/]", _fmt(m["INE"]),
+        box = "yes" if m["in_certified_box"] else f"[bold red]{box_label(m).upper()}[/]"
+        table.add_row(m["name"], box, _fmt(m["INE"]),
                       _fmt(m["INU"]), _fmt(m["peak_torque"][0]), _fmt(m["peak_torque"][1]),
                       _fmt(m["reach_time"][0]), _fmt(m["reach_time"][1]),
                       str(m["reachability_violations"]))

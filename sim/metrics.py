@@ -24,7 +24,8 @@ from .closedloop import RunResult
 from .errors import SimError
 from .trajectories import Reference
 
-__all__ = ["reach_times", "reachability", "peak_torque", "torque_floor", "in_certified_box", "mass_tag",
+__all__ = ["reach_times", "reachability", "peak_torque", "torque_floor", "in_certified_box", "masses_in_box",
+           "q2_in_box", "box_label", "mass_tag",
            "run_name", "run_metrics", "KEEP_VIOLATIONS"]
 
 KEEP_VIOLATIONS = 10
@@ -116,9 +117,32 @@ def torque_floor(spec: Spec, model: ArmModel, ref: Reference, *, rel_tol: float 
                    f"(last two estimates {previous!r}, {value!r})")
 
 
-def in_certified_box(spec: Spec, mass_scale: float) -> bool:
+def masses_in_box(spec: Spec, mass_scale: float) -> bool:
     """True when the true masses M̃_i (1 + s) lie in the certified box |δm_i| ≤ c_i M̃_i."""
     return all(abs(mass_scale) <= c for c in spec.uncertainty.mass)
+
+
+def q2_in_box(spec: Spec, q2: np.ndarray) -> bool:
+    """True when every elbow angle of the run lies in the certified range (up to whole turns: the bounds
+    depend on q2 through sin q2 and cos q2 only)."""
+    lo, hi = spec.uncertainty.q2
+    q2 = np.asarray(q2, dtype=float)
+    wrapped = lo + np.mod(q2 - lo, 2 * np.pi)  # in [lo, lo + 2π)
+    return bool(np.all(((q2 >= lo) & (q2 <= hi)) | (wrapped <= hi)))
+
+
+def in_certified_box(spec: Spec, mass_scale: float, q2: np.ndarray | None = None) -> bool:
+    """True when the run stays in what the certificate covers: the masses (:func:`masses_in_box`) and, given
+    the run's elbow angles ``q2``, the q2 range (:func:`q2_in_box`) at every sample."""
+    return masses_in_box(spec, mass_scale) and (q2 is None or q2_in_box(spec, q2))
+
+
+def box_label(entry: dict[str, Any]) -> str:
+    """"yes", or "no" with what left the certified box ("masses", "q2" or both), for a metrics entry."""
+    if entry["in_certified_box"]:
+        return "yes"
+    out = [name for name, key in (("masses", "masses_in_box"), ("q2", "q2_in_box")) if entry.get(key) is False]
+    return f"no ({', '.join(out)})" if out else "no"
 
 
 def mass_tag(mass_scale: float) -> str:
@@ -136,15 +160,16 @@ def run_metrics(spec: Spec, result: RunResult, mass_scale: float) -> dict[str, A
     a = result.arrays
     ctl = spec.controller
     reach = reachability(a["t"], a["s"], a["sdot"], ctl.eta, ctl.delta)
-    q2_lo, q2_hi = spec.uncertainty.q2
     return {
         "name": run_name(result.controller, result.trajectory, mass_scale),
         "controller": result.controller,
         "trajectory": result.trajectory,
         "mass_scale": float(mass_scale),
         "masses": [float(v) for v in result.masses],
-        "in_certified_box": in_certified_box(spec, mass_scale),
-        "q2_in_box": bool(np.all((a["q"][:, 1] >= q2_lo) & (a["q"][:, 1] <= q2_hi))),
+        # the certificate covers the run only while both the masses and the elbow angle stay in its box
+        "in_certified_box": in_certified_box(spec, mass_scale, a["q"][:, 1]),
+        "masses_in_box": masses_in_box(spec, mass_scale),
+        "q2_in_box": q2_in_box(spec, a["q"][:, 1]),
         "INE": result.INE,
         "INU": result.INU,
         "peak_torque": peak_torque(a["u"]),

@@ -25,6 +25,9 @@ __all__ = [
     "write_certificate",
     "load_certificate",
     "software_versions",
+    "undecided_maxima",
+    "maximum_text",
+    "frontier_text",
 ]
 
 SCHEMA_VERSION = "1.0"
@@ -97,3 +100,30 @@ def software_versions(dists=NUMERICAL_PACKAGES) -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[dist] = "not installed"
     return out
+
+
+def undecided_maxima(entry: dict[str, Any]) -> set[str]:
+    """Which maxima of one formulation's ``max_uncertainty`` entry are certified lower bounds only.
+
+    Names as in the entry: ``uniform``, ``uniform_tau``, ``incremental``, ``frontier[k]``. From
+    ``undecided_at``; a certificate without it (older) that says ``undecided`` marks them all.
+    """
+    if "undecided_at" in entry:
+        return set(entry["undecided_at"])
+    if entry.get("undecided"):
+        return {"uniform", "uniform_tau", "incremental", *(f"frontier[{k}]" for k in range(len(entry["frontier"])))}
+    return set()
+
+
+def maximum_text(entry: dict[str, Any], key: str, fmt=lambda v: f"{v:.4f}") -> str:
+    """A maximum as printed: ``fmt(value)``, or ``≥ fmt(value) (undecided above)`` when the search above it
+    was undecided (the value is certified, the maximum may be larger): never a plain number then."""
+    text = fmt(entry[key])
+    return f"≥ {text} (undecided above)" if key in undecided_maxima(entry) else text
+
+
+def frontier_text(entry: dict[str, Any]) -> str:
+    """The number of frontier points, and how many of them are undecided above."""
+    n = len(entry["frontier"])
+    k = sum(1 for name in undecided_maxima(entry) if name.startswith("frontier["))
+    return f"{n} ({k} undecided above)" if k else str(n)

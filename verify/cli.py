@@ -13,7 +13,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from .certificate import write_certificate
+from .certificate import frontier_text, maximum_text, write_certificate
 from .spec import SpecError, load_spec
 
 __all__ = ["OneLineParser", "main", "summary"]
@@ -84,8 +84,8 @@ def summary(doc: dict, console: Console) -> None:
                     "paper's incremental algorithm", "frontier points"):
             m.add_column(col)
         for f, e in doc["max_uncertainty"].items():
-            m.add_row(f, f"{e['uniform']:.4f}", f"{e['uniform_tau']:.4f}", f"{e['incremental']:.4f}",
-                      str(len(e["frontier"])))
+            m.add_row(f, *(maximum_text(e, k) for k in ("uniform", "uniform_tau", "incremental")),
+                      frontier_text(e))
         console.print(m)
     style = {"certified": "bold green", "not_certified": "bold red", "undecided": "bold yellow"}[doc["verdict"]]
     console.print(verdict_line(doc), style=style, highlight=False, soft_wrap=True)
