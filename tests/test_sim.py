@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
+import math
 
 import certdoc
 import numpy as np
 import pytest
+from hypothesis import assume, given
+from hypothesis import strategies as st
+from rich.console import Console
 from sim_fixture import gains_certificate
 
 from sim import (
@@ -122,6 +127,43 @@ def test_out_of_box_mass_case_is_flagged():
     sweep = run_sweep(prepare(spec, CERT))
     assert [m["in_certified_box"] for m in sweep.metrics] == [True, False]
     assert [m["name"] for m in sweep.metrics] == ["proposed-circle-p0", "proposed-circle-p40"]
+
+
+def test_in_box_flag_counts_the_elbow_angle_leaving_the_certified_range(capsys):
+    """A run whose masses are in the box but whose q2 leaves the certified range is not "in box"."""
+    from sim.__main__ import _table
+    from sim.metrics import box_label, run_metrics
+
+    result = _loop(SPEC, "proposed").simulate(MASSES)
+    q2 = result.arrays["q"][:, 1]
+    assert run_metrics(SPEC, result, 0.0)["in_certified_box"] is True
+    # a certified range that holds only part of the elbow angles of the run
+    narrow = dataclasses.replace(SPEC, uncertainty=dataclasses.replace(
+        SPEC.uncertainty, q2=(float(q2.min()), float(0.5 * (q2.min() + q2.max())))))
+    entry = run_metrics(narrow, result, 0.0)
+    assert (entry["in_certified_box"], entry["masses_in_box"], entry["q2_in_box"]) == (False, True, False)
+    assert box_label(entry) == "no (q2)"
+    out_of_both = run_metrics(narrow, result, 0.4)
+    assert box_label(out_of_both) == "no (masses, q2)"
+    sweep = run_sweep(prepare(_spec(mass_scale=(0.0,), controllers=("componentwise",)), CERT))
+    sweep.metrics[0] = entry
+    buf = io.StringIO()
+    Console(file=buf, width=200).print(_table(sweep))
+    assert "NO (Q2)" in buf.getvalue()
+
+
+@given(st.floats(-10, 10), st.floats(-3.5, 3.5), st.floats(0, 7))
+def test_q2_in_box_is_membership_up_to_whole_turns(q, lo, width):
+    """Against a direct test: some q + 2πk (|k| ≤ 4) lies in [lo, lo + width]."""
+    from sim.metrics import q2_in_box
+
+    hi = lo + width
+    spec = dataclasses.replace(SPEC, uncertainty=dataclasses.replace(SPEC.uncertainty, q2=(lo, hi)))
+    direct = any(lo <= q + 2 * math.pi * k <= hi for k in range(-4, 5))
+    margin = min(abs(q + 2 * math.pi * k - e) for k in range(-4, 5) for e in (lo, hi))
+    assume(margin > 1e-9)  # no verdict on rounding at the ends
+    assert q2_in_box(spec, np.array([q])) == direct
+    assert q2_in_box(spec, np.array([(lo + hi) / 2, q])) == direct  # one sample outside: the run is outside
 
 
 def test_integrator_failure_says_where_and_why():
