@@ -23,7 +23,7 @@ from reports.__main__ import main as reports_main
 from reports.content import build_content
 from sim.__main__ import main as sim_main
 from verify.certificate import maximum_text, seal
-from verify.check import bounds_at_rederived, examine
+from verify.check import bounds_at_rederived, examine, paper_procedure_at
 from verify.check import main as check_main
 from verify.cli import summary
 from verify.spec import load_spec
@@ -157,11 +157,17 @@ def test_honest_maxima_pass_and_the_valid_line_says_what_was_checked(with_maxima
 
 
 @pytest.mark.slow
-def test_rederive_certifies_every_sound_maximum(with_maxima):
-    failures, counts = examine(with_maxima, bounds_at_rederived(with_maxima))
+def test_rederive_certifies_every_sound_maximum_and_reruns_the_paper_procedure(with_maxima):
+    bounds_at, paper_at = bounds_at_rederived(with_maxima), paper_procedure_at(with_maxima)
+    failures, counts = examine(with_maxima, bounds_at, paper_at)
+    n = _claims(with_maxima)
     assert failures == []
-    assert counts["certified_stored"] + counts["certified_rederived"] == _claims(with_maxima)
-    assert counts["not_rederived"] == 0
+    assert counts["certified_stored"] + counts["certified_rederived"] == n and counts["not_rederived"] == 0
+    assert counts["paper_rerun"] == n // 2 and counts["paper"] == 0
+    # the paper's 27 % raised to 35 %: its own procedure, re-run there, does not pass
+    failures, _ = examine(_edited(with_maxima, "paper", uniform=0.35), bounds_at, paper_at)
+    assert failures == ["max_uncertainty.paper.uniform = 0.35, 0.35: the paper's procedure, re-run, does not pass "
+                        "there"]
 
 
 def _edited(doc, f, **changes):

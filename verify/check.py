@@ -445,19 +445,21 @@ def _claims(e: dict, tau: float, r: _Report, where: str):
     return out
 
 
-def check_max_uncertainty(doc, r: _Report, bounds_at=None) -> dict[str, int] | None:
+def check_max_uncertainty(doc, r: _Report, bounds_at=None, paper_at=None) -> dict[str, int] | None:
     """Check the ``max_uncertainty`` section (if any); return how many claims were decided how.
 
-    ``bounds_at(c, name)`` -> (upper, lower) or None, when given, recomputes sound bounds at c (``--rederive``).
+    ``bounds_at(c, name)`` -> (upper, lower) or None, when given, recomputes sound bounds at c (``--rederive``);
+    ``paper_at(c, tau, test)`` -> bool re-runs the paper's procedure at c (``--rederive``).
     Counts: ``certified_stored`` (by the stored bounds), ``certified_rederived``, ``not_rederived``, ``refuted``
     (at c + tol, or c + tol ≥ 1), ``undecided`` (marked undecided above and not refuted here), ``paper`` (the
-    procedure's answers, not re-checked).
+    procedure's answers, not re-checked), ``paper_rerun`` (the procedure re-run passes at each; not above it:
+    the procedure is not monotone in c, so one probe above decides nothing).
     """
     mu = doc.get("max_uncertainty")
     if mu is None:
         return None
     counts = dict.fromkeys(("certified_stored", "certified_rederived", "not_rederived", "refuted", "undecided",
-                            "paper", "no_tol"), 0)
+                            "paper", "paper_rerun", "no_tol"), 0)
     spec, tau = doc["spec"], doc["gains"]["tau"]
     c_spec = spec["uncertainty"]["mass"]
     arm = PointMassArm(spec["arm"]["lengths"], spec["arm"]["masses"])
@@ -467,7 +469,14 @@ def check_max_uncertainty(doc, r: _Report, bounds_at=None) -> dict[str, int] | N
         e, where = mu[f], f"max_uncertainty.{f}"
         r.require(e.get("tau", tau) == tau, f"{where}.tau = {e.get('tau')!r} is not gains.tau = {tau!r}")
         if f not in SOUND_BOUND:
-            counts["paper"] += 2 + len(e["frontier"]) + 1
+            claims = _claims(e, tau, r, where)
+            if paper_at is None:
+                counts["paper"] += len(claims)
+                continue
+            for key, c, test, t, _ in claims:
+                r.require(max(c) == 0 or paper_at(c, t, test) is True,
+                          f"{where}.{key} = {c[0]!r}, {c[1]!r}: the paper's procedure, re-run, does not pass there")
+                counts["paper_rerun"] += 1
             continue
         name = SOUND_BOUND[f]
         marked = set(e["undecided_at"]) if "undecided_at" in e else None
@@ -534,11 +543,15 @@ def _max_uncertainty_note(counts: dict[str, int] | None, rederived: bool) -> str
         parts.append(f"{counts['not_rederived']} certified values not re-derived (use --rederive)")
     if counts["no_tol"]:
         parts.append(f"{counts['no_tol']} not refuted (no tol stored)")
-    parts.append(f"paper: {counts['paper']} values of a procedure, not re-checked")
+    if counts["paper_rerun"]:
+        parts.append(f"paper: {counts['paper_rerun']} values re-run by its procedure (pass at c; above c not "
+                     "checked: the procedure is not monotone)")
+    else:
+        parts.append(f"paper: {counts['paper']} values of a procedure, not re-checked (--rederive re-runs it)")
     return "max_uncertainty: " + ", ".join(parts)
 
 
-def examine(doc: Any, bounds_at=None) -> tuple[list[str], dict[str, int] | None]:
+def examine(doc: Any, bounds_at=None, paper_at=None) -> tuple[list[str], dict[str, int] | None]:
     """(failures, maximal-uncertainty counts) of a loaded certificate; see :func:`check_certificate`."""
     errors = schema_errors(doc)
     if errors:
@@ -555,7 +568,7 @@ def examine(doc: Any, bounds_at=None) -> tuple[list[str], dict[str, int] | None]
     expected = _expected_verdict(doc, holds)
     r.require(doc["verdict"] == expected, f"verdict {doc['verdict']!r} does not follow from the numbers "
                                           f"(expected {expected!r})")
-    counts = check_max_uncertainty(doc, r, bounds_at) if not r.failures else None
+    counts = check_max_uncertainty(doc, r, bounds_at, paper_at) if not r.failures else None
     return r.failures, counts
 
 
@@ -622,6 +635,15 @@ def bounds_at_rederived(doc: Any):
     return at
 
 
+def paper_procedure_at(doc: Any):
+    """A function (c, tau, test) -> bool: the paper's procedure (:mod:`verify.maxunc`, CasADi) re-run at mass
+    uncertainty c for the certificate's spec (``--rederive``)."""
+    from .maxunc import SearchSettings, paper_decision
+    from .spec import spec_from_dict
+
+    return paper_decision(spec_from_dict(doc["spec"]), SearchSettings())
+
+
 def _answer(status: str, path: str, failures=(), doc=None, line: str = "", checked=(), not_checked=()) -> dict:
     return {"status": status, "path": path, "failures": list(failures), "checked": list(checked),
             "not_checked": list(not_checked), "line": line,
@@ -662,7 +684,7 @@ def main(argv: list[str] | None = None) -> int:
         if not failures and again:
             failures = rederive(doc)
             if not failures:
-                failures, counts = examine(doc, bounds_at_rederived(doc))
+                failures, counts = examine(doc, bounds_at_rederived(doc), paper_procedure_at(doc))
     except (KeyError, TypeError, ValueError, IndexError, ZeroDivisionError, OverflowError, RecursionError) as exc:
         failures = [f"malformed certificate: {type(exc).__name__}: {exc}"]
     if failures:
@@ -678,7 +700,8 @@ def main(argv: list[str] | None = None) -> int:
         checked.append("max_uncertainty")
         if counts["not_rederived"]:
             not_checked.append("max_uncertainty certified values (use --rederive)")
-        not_checked.append("max_uncertainty of paper (a procedure)")
+        if not counts["paper_rerun"]:
+            not_checked.append("max_uncertainty of paper (a procedure; --rederive re-runs it)")
     line = (f"valid: {path}: verdict {doc['verdict']}, sha256 {doc['sha256'][:16]}...; checked: hash, exact xi "
             f"algebra, witnesses (arb), refutation grid" + ("; bounds re-derived" if again else
                                                               "; bounds not re-derived (use --rederive)")

@@ -46,7 +46,7 @@ from .exact import m_matrix_test, shifted_identity_minus, symmetric_pd_test
 from .spec import FORMULATIONS, Spec
 from .xi import SOUND_BOUND, paper_procedure, safe_tau
 
-__all__ = ["SearchSettings", "grid_B", "max_uncertainty"]
+__all__ = ["SearchSettings", "grid_B", "max_uncertainty", "paper_decision"]
 
 PAPER_Q2 = math.pi / 2
 _TESTS = {"m_matrix": m_matrix_test, "symmetric_pd": symmetric_pd_test}
@@ -182,6 +182,13 @@ class _Oracle:
             if not holds(b.lower):
                 return False
         return None
+
+
+def paper_decision(spec: Spec, settings: SearchSettings) -> Callable[[tuple[float, float], float, str], bool]:
+    """The paper's procedure as the searches decide it: (c, τ, test) -> whether τI − B_paper(c) passes
+    ``test`` (``verify.check --rederive`` re-runs it at each maximum stored)."""
+    oracle = _Oracle(spec, settings)
+    return lambda c, tau, test="m_matrix": oracle.decide("paper", c, tau, test) is True
 
 
 # --------------------------------------------------------------------------------------------------------------
