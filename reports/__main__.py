@@ -25,7 +25,8 @@ def _parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog="python -m reports", description=__doc__.splitlines()[0])
     p.add_argument("spec", nargs="?", help="design spec (TOML); default: the paper's design")
     p.add_argument("--out", metavar="DIR", required=True, help="write DIR/report.html and DIR/report.pdf")
-    p.add_argument("--cert", metavar="FILE", help="reuse this certificate.json instead of computing it")
+    p.add_argument("--cert", metavar="FILE", help="reuse this certificate.json instead of computing it (used only "
+                   "if python -m verify.check passes it)")
     p.add_argument("--sim", metavar="DIR", help="reuse this simulation folder (metrics.json, <run>.npz)")
     return p
 

@@ -61,7 +61,8 @@ def main(argv=None) -> int:
     parser = OneLineParser(prog="python -m sim", description=__doc__.splitlines()[0])
     parser.add_argument("spec", nargs="?", default=None, help="spec TOML (default: the paper's design)")
     parser.add_argument("--out", required=True, help="output folder for metrics.json and <run>.npz")
-    parser.add_argument("--cert", default=None, help="certificate JSON (default: verify.certify(spec))")
+    parser.add_argument("--cert", default=None, help="certificate JSON, used only if python -m verify.check "
+                        "passes it and it is this design's (default: computed with verify.certify(spec))")
     args = parser.parse_args(argv)
     err = Console(stderr=True)
     try:
