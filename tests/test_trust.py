@@ -196,6 +196,12 @@ def test_a_lowered_maximum_is_not_refuted_above_unless_marked_undecided(with_max
 
 
 @pytest.mark.slow
+def test_a_tolerance_outside_0_1_fails(with_maxima):
+    failures, _ = examine(_edited(with_maxima, "product", tol=-0.5))
+    assert failures == ["max_uncertainty.product.tol = -0.5: expected a number in (0, 1)"]
+
+
+@pytest.mark.slow
 def test_a_frontier_point_off_its_ray_fails(with_maxima):
     front = copy.deepcopy(with_maxima["max_uncertainty"]["product"]["frontier"])
     front[1][1] *= 0.5

@@ -430,6 +430,11 @@ def _attained(arm: PointMassArm, real_box, name: str) -> list[list[float]]:
 def _claims(e: dict, tau: float, r: _Report, where: str):
     """(name, c, test, τ, next c) of every maximum stored for one formulation; next c is where it is refuted."""
     tol, step = e.get("tol"), e.get("incremental_step")
+    for key, v in (("tol", tol), ("incremental_step", step)):
+        # a step that is not in (0, 1) would move the refuting probe below c or out of [0, 1)
+        if v is not None and not r.require(isinstance(v, int | float) and not isinstance(v, bool) and 0 < v < 1,
+                                           f"{where}.{key} = {v!r}: expected a number in (0, 1)"):
+            tol, step = (None, step) if key == "tol" else (tol, None)
     out = []
     for key, t in (("uniform", 1.0), ("uniform_tau", tau)):
         s = e[key]
