@@ -32,6 +32,11 @@ def test_schema_catches_a_broken_fixture():
     doc = fixture_certificate()
     del doc["xi"]["product"]["conditions"]
     assert any("conditions" in e for e in schema_errors(doc))
+    doc = fixture_certificate()
+    doc["max_uncertainty"]["product"]["undecided_at"] = ["frontier[2]", "uniform"]
+    assert schema_errors(doc) == []
+    doc["max_uncertainty"]["product"]["undecided_at"] = ["frontier"]  # which point is not said
+    assert any("undecided_at" in e for e in schema_errors(doc))
 
 
 @pytest.mark.slow

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import certdoc
 import pytest
-from report_fixture import fixture_certificate
+from report_fixture import fixture_certificate, fixture_sim
 from rich.console import Console
 
 from reports.__main__ import main as reports_main
@@ -261,3 +261,19 @@ def test_report_html_and_pdf_mark_undecided_maxima():
     assert text in html
     flat = " ".join(" ".join(p.extract_text() for p in PdfReader(io.BytesIO(pdf)).pages).split())
     assert "(undecided above)" in flat and f"{100 * mu['separated']['uniform_tau']:.2f}" in flat
+
+
+# --- the report's "in box" column says what left the box ------------------------------------------------------
+def test_report_in_box_column_names_what_left_the_box(tmp_path):
+    from reports import load_sim
+
+    cert = fixture_certificate()
+    fixture_sim(tmp_path / "sim", cert)
+    sim = load_sim(tmp_path / "sim", cert)
+    runs = sim.run_meta()
+    inside = next(m for m in runs if m["in_certified_box"])
+    inside.update(in_certified_box=False, masses_in_box=True, q2_in_box=False)  # as sim.metrics sets it
+    rows = [row for section in build_content(cert, sim, "cmd", {})["sections"] for block in section["blocks"]
+            if block.get("id") == "tab-sim" for row in block["rows"]]
+    labels = [row[3] for row in rows]
+    assert labels.count("no (q2)") == 1 and "yes" in labels
