@@ -6,7 +6,6 @@ failure -> one line saying where and why, exit 1, nothing written.
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 
@@ -16,20 +15,19 @@ from rich.table import Table
 
 from verify.cli import OneLineParser
 from verify.spec import SpecError, load_spec, require_paper_class
+from verify.trust import CertificateRefused, checked_certificate
 
 from .errors import SimError
+from .metrics import box_label
 from .sweep import Sweep, prepare, run_sweep, write_outputs
 
 
 def _certificate(spec, path):
-    if path is not None:
+    if path is not None:  # a file is used only after verify.check passes it, and only for this design
         try:
-            with open(path, encoding="utf-8") as fh:
-                return json.load(fh)
-        except OSError as exc:
-            raise SimError(f"--cert {path}: cannot read: {exc.strerror}") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise SimError(f"--cert {path}: not valid JSON: {exc}") from None
+            return checked_certificate(path, spec)
+        except CertificateRefused as exc:
+            raise SimError(f"--cert {exc}") from None
     if "proposed" not in spec.simulation.controllers:
         return None
     import verify
@@ -49,7 +47,8 @@ def _table(sweep: Sweep) -> Table:
     for col in ("run", "in box", "INE", "INU", "peak |u1|", "peak |u2|", "reach t1", "reach t2", "violations"):
         table.add_column(col, justify="left" if col == "run" else "right")
     for m in sweep.metrics:
-        table.add_row(m["name"], "yes" if m["in_certified_box"] else "[bold red]NO[/]", _fmt(m["INE"]),
+        box = "yes" if m["in_certified_box"] else f"[bold red]{box_label(m).upper()}[/]"
+        table.add_row(m["name"], box, _fmt(m["INE"]),
                       _fmt(m["INU"]), _fmt(m["peak_torque"][0]), _fmt(m["peak_torque"][1]),
                       _fmt(m["reach_time"][0]), _fmt(m["reach_time"][1]),
                       str(m["reachability_violations"]))
@@ -62,7 +61,8 @@ def main(argv=None) -> int:
     parser = OneLineParser(prog="python -m sim", description=__doc__.splitlines()[0])
     parser.add_argument("spec", nargs="?", default=None, help="spec TOML (default: the paper's design)")
     parser.add_argument("--out", required=True, help="output folder for metrics.json and <run>.npz")
-    parser.add_argument("--cert", default=None, help="certificate JSON (default: verify.certify(spec))")
+    parser.add_argument("--cert", default=None, help="certificate JSON, used only if python -m verify.check "
+                        "passes it and it is this design's (default: computed with verify.certify(spec))")
     args = parser.parse_args(argv)
     err = Console(stderr=True)
     try:

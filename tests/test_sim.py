@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
+import math
 
+import certdoc
 import numpy as np
 import pytest
+from hypothesis import assume, given
+from hypothesis import strategies as st
+from rich.console import Console
 from sim_fixture import gains_certificate
 
 from sim import (
@@ -123,6 +129,43 @@ def test_out_of_box_mass_case_is_flagged():
     assert [m["name"] for m in sweep.metrics] == ["proposed-circle-p0", "proposed-circle-p40"]
 
 
+def test_in_box_flag_counts_the_elbow_angle_leaving_the_certified_range(capsys):
+    """A run whose masses are in the box but whose q2 leaves the certified range is not "in box"."""
+    from sim.__main__ import _table
+    from sim.metrics import box_label, run_metrics
+
+    result = _loop(SPEC, "proposed").simulate(MASSES)
+    q2 = result.arrays["q"][:, 1]
+    assert run_metrics(SPEC, result, 0.0)["in_certified_box"] is True
+    # a certified range that holds only part of the elbow angles of the run
+    narrow = dataclasses.replace(SPEC, uncertainty=dataclasses.replace(
+        SPEC.uncertainty, q2=(float(q2.min()), float(0.5 * (q2.min() + q2.max())))))
+    entry = run_metrics(narrow, result, 0.0)
+    assert (entry["in_certified_box"], entry["masses_in_box"], entry["q2_in_box"]) == (False, True, False)
+    assert box_label(entry) == "no (q2)"
+    out_of_both = run_metrics(narrow, result, 0.4)
+    assert box_label(out_of_both) == "no (masses, q2)"
+    sweep = run_sweep(prepare(_spec(mass_scale=(0.0,), controllers=("componentwise",)), CERT))
+    sweep.metrics[0] = entry
+    buf = io.StringIO()
+    Console(file=buf, width=200).print(_table(sweep))
+    assert "NO (Q2)" in buf.getvalue()
+
+
+@given(st.floats(-10, 10), st.floats(-3.5, 3.5), st.floats(0, 7))
+def test_q2_in_box_is_membership_up_to_whole_turns(q, lo, width):
+    """Against a direct test: some q + 2πk (|k| ≤ 4) lies in [lo, lo + width]."""
+    from sim.metrics import q2_in_box
+
+    hi = lo + width
+    spec = dataclasses.replace(SPEC, uncertainty=dataclasses.replace(SPEC.uncertainty, q2=(lo, hi)))
+    direct = any(lo <= q + 2 * math.pi * k <= hi for k in range(-4, 5))
+    margin = min(abs(q + 2 * math.pi * k - e) for k in range(-4, 5) for e in (lo, hi))
+    assume(margin > 1e-9)  # no verdict on rounding at the ends
+    assert q2_in_box(spec, np.array([q])) == direct
+    assert q2_in_box(spec, np.array([(lo + hi) / 2, q])) == direct  # one sample outside: the run is outside
+
+
 def test_integrator_failure_says_where_and_why():
     with pytest.raises(SimError, match=r"integrator failed for proposed-circle .* at t = .*CV_TOO_MUCH_WORK"):
         _loop(SPEC, "proposed", max_num_steps=20).simulate(MASSES)
@@ -144,12 +187,12 @@ def test_mass_tags():
     assert [mass_tag(s) for s in (0.0, 0.27, -0.27, 0.125)] == ["p0", "p27", "m27", "p12d5"]
 
 
+@pytest.mark.slow
 def test_cli_writes_the_contract_layout_deterministically(tmp_path, capsys):
     spec_file = tmp_path / "spec.toml"
     spec_file.write_text(DEFAULT_TOML.replace("mass_scale = [0.0, 0.27, -0.27]", "mass_scale = [0.27, 0.5]")
                          .replace("tf = 5.0", "tf = 1.0"))
-    cert = tmp_path / "cert.json"
-    cert.write_text(json.dumps(CERT))
+    cert = certdoc.write(certdoc.document(), tmp_path / "cert.json")  # a real one: --cert runs verify.check
     outs = []
     for k in range(2):
         out = tmp_path / f"out{k}"
@@ -174,11 +217,11 @@ def test_cli_writes_the_contract_layout_deterministically(tmp_path, capsys):
     (DEFAULT_TOML.replace("tf = 5.0", "tf = -1.0", 1), "trajectory[0].tf"),
     (DEFAULT_TOML.replace("rtol", "rtol") + "dt = 0\n", "simulation.dt"),
 ])
+@pytest.mark.slow
 def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, text, field):
     spec_file = tmp_path / "bad.toml"
     spec_file.write_text(text)
-    cert = tmp_path / "cert.json"
-    cert.write_text(json.dumps(CERT))
+    cert = certdoc.write(certdoc.document(), tmp_path / "cert.json")
     out = tmp_path / "out"
     assert main([str(spec_file), "--out", str(out), "--cert", str(cert)]) == 2
     err = capsys.readouterr().err.strip()
@@ -186,16 +229,15 @@ def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, text, f
     assert not out.exists()
 
 
-def test_certificate_for_another_design_or_tampered_is_refused():
-    from verify.certificate import seal
+def test_certificate_for_another_design_is_refused():
     from verify.spec import spec_to_dict
 
     other = spec_to_dict(SPEC)
     other["arm"]["masses"] = [10.0, 2.0]
     with pytest.raises(SimError, match=r"certificate.spec.arm = .*another design"):
         prepare(SPEC, {**CERT, "spec": other})
-    sealed = seal({**CERT, "spec": spec_to_dict(SPEC)})
-    assert prepare(SPEC, sealed).certificate_sha256 == sealed["sha256"]
-    sealed["gains"] = {**sealed["gains"], "c2": 0.27000001}
-    with pytest.raises(SimError, match="sha256"):
-        prepare(SPEC, sealed)
+    assert prepare(SPEC, CERT).certificate_sha256 == CERT["sha256"]
+    # the formulation only picks one of the certified gain laws: not another design
+    other = spec_to_dict(SPEC)
+    other["controller"]["formulation"] = "product"
+    assert prepare(SPEC, {**CERT, "spec": other}).gains is not None
