@@ -46,35 +46,75 @@ class SpecError(ValueError):
     """A spec that cannot be used; the message is one line naming the field and its value."""
 
 
-def _doc(text: str, **kw: Any) -> Any:
-    return field(metadata={"doc": text}, **kw)
+@dataclass(frozen=True)
+class Range:
+    """The physically sane range of a number field; the spec refuses a value outside it.
+
+    ``lo``/``hi`` are inclusive unless ``hi_open``; ``text`` overrides how the range is written (e.g. with π).
+    """
+
+    lo: float
+    hi: float
+    unit: str = ""
+    hi_open: bool = False
+    text: str = ""
+
+    def __contains__(self, v: float) -> bool:
+        return self.lo <= v and (v < self.hi if self.hi_open else v <= self.hi)
+
+    def __str__(self) -> str:
+        body = self.text or f"[{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+        return f"{body} {self.unit}".rstrip()
+
+
+def _doc(text: str, sane: Range | None = None, **kw: Any) -> Any:
+    """A field with its doc and, for a number, its sane range (also written into the doc)."""
+    doc = text if sane is None else f"{text} Range: {sane}."
+    return field(metadata={"doc": doc, "range": sane}, **kw)
+
+
+# The sane ranges (README "Input ranges and refusals" lists the same). They are wide enough for any laboratory or
+# industrial arm and narrow enough that every downstream float stays finite and every loop stays bounded.
+LENGTH = Range(1e-3, 1e3, "m")
+MASS = Range(1e-3, 1e4, "kg")
+TWO_PI = 2 * math.pi
+Q2 = Range(-2 * TWO_PI, 2 * TWO_PI, "rad", text="[-4π, 4π]")
+POSITION = Range(-1e3, 1e3, "m")
+GAIN = Range(1e-6, 1e9, "N·m")
+MAX_SAMPLES = 10**6  # output samples per run, tf / dt (the dt doc says 10^6)
+MAX_MASS_CASES = 100
+MAX_TRAJECTORIES = 20
+MAX_NAME = 64
 
 
 @dataclass(frozen=True)
 class Arm:
     """The planar two-link arm with point masses at the link ends (paper Fig. 1, no gravity)."""
 
-    lengths: tuple[float, float] = _doc("L1, L2: link lengths in m, > 0.")
-    masses: tuple[float, float] = _doc("Nominal M1, M2 (the paper's M̃1, M̃2) in kg, > 0.")
+    lengths: tuple[float, float] = _doc("L1, L2: link lengths in m.", LENGTH)
+    masses: tuple[float, float] = _doc("Nominal M1, M2 (the paper's M̃1, M̃2) in kg.", MASS)
 
 
 @dataclass(frozen=True)
 class Uncertainty:
     """The uncertainty box the certificate covers (paper eq 6)."""
 
-    mass: tuple[float, float] = _doc("c1, c2: |δm_i| ≤ c_i·M̃_i, each in [0, 1).")
-    q2: tuple[float, float] = _doc("Elbow-angle range [lo, hi] in rad that the bounds cover, lo < hi.")
+    mass: tuple[float, float] = _doc("c1, c2: |δm_i| ≤ c_i·M̃_i.", Range(0.0, 1.0, hi_open=True))
+    q2: tuple[float, float] = _doc("Elbow-angle range [lo, hi] in rad that the bounds cover, lo < hi, "
+                                   "hi - lo ≤ 2π (one period is every angle).", Q2)
 
 
 @dataclass(frozen=True)
 class Controller:
     """The component-wise sliding-mode controller (paper eq 15-23, 26)."""
 
-    lambda_: tuple[float, float] = _doc("λ1, λ2 > 0: sliding surfaces s = ė + λe (TOML key `lambda`).")
-    eta: tuple[float, float] = _doc("η1, η2 > 0: reaching margins in s_i·ṡ_i ≤ -η_i|s_i|.")
-    tanh_slope: float = _doc("Slope of the smoothed switching law V = -K∘tanh(slope·s), > 0.")
+    lambda_: tuple[float, float] = _doc("λ1, λ2: sliding surfaces s = ė + λe (TOML key `lambda`).",
+                                     Range(1e-3, 1e4, "1/s"))
+    eta: tuple[float, float] = _doc("η1, η2: reaching margins in s_i·ṡ_i ≤ -η_i|s_i|.", Range(1e-9, 1e6, "rad/s²"))
+    tanh_slope: float = _doc("Slope of the smoothed switching law V = -K∘tanh(slope·s).", Range(1.0, 1e6, "s/rad"))
     boundary_layer: float | None = _doc(
-        "δ > 0: reaching is guaranteed only where |s_i| ≥ δ; default 3/tanh_slope.", default=None
+        "δ: reaching is guaranteed only where |s_i| ≥ δ; default 3/tanh_slope.", Range(1e-9, 1e3, "rad/s"),
+        default=None
     )
     formulation: str = _doc(
         "Formulation whose gains the `proposed` controller uses: paper, separated or product.", default="paper"
@@ -95,26 +135,30 @@ class Controller:
 class BoundSettings:
     """Tolerances and budget of the worst-case bounds (branch and bound)."""
 
-    rel_tol: float = _doc("Stop when upper ≤ lower·(1 + rel_tol).", default=1e-6)
+    rel_tol: float = _doc("Stop when upper ≤ lower·(1 + rel_tol).", Range(1e-12, 0.5), default=1e-6)
     abs_tol: float = _doc(
-        "For entries with sup ≈ 0: stop when upper - lower ≤ abs_tol × largest entry of the matrix.", default=1e-6
+        "For entries with sup ≈ 0: stop when upper - lower ≤ abs_tol × largest entry of the matrix.",
+        Range(1e-12, 0.5), default=1e-6
     )
-    max_boxes: int = _doc("Budget: boxes processed per bound before the gap reached is reported.", default=20000)
-    starts: int = _doc("IPOPT multi-start: best sample points per objective, besides its best box corner.", default=4)
+    max_boxes: int = _doc("Budget: boxes processed per bound before the gap reached is reported.",
+                          Range(1, 10**7, text="[1, 10^7]"), default=20000)
+    starts: int = _doc("IPOPT multi-start: best sample points per objective, besides its best box corner.",
+                       Range(0, 100), default=4)
 
 
 @dataclass(frozen=True)
 class Trajectory:
     """A reference for the end effector in world coordinates (paper eq 24, 25; Table II)."""
 
-    name: str = _doc("Name of the run, used in file names: letters, digits, '-' and '_'.")
+    name: str = _doc(f"Name of the run, used in file names: letters, digits, '-' and '_', at most {MAX_NAME} "
+                     "characters.")
     kind: str = _doc("circle (eq 24) or figure8 (eq 25).")
-    center: tuple[float, float] = _doc("(x_dc, y_dc) in m.")
-    tf: float = _doc("Duration t_f in s, > 0.")
-    start: tuple[float, float] = _doc("Initial end-effector position (x0, y0) in m; the arm starts at rest.")
-    radius: float | None = _doc("r_d in m (circle only).", default=None)
-    length: float | None = _doc("l_d in m (figure8 only).", default=None)
-    width: float | None = _doc("w_d in m (figure8 only).", default=None)
+    center: tuple[float, float] = _doc("(x_dc, y_dc) in m.", POSITION)
+    tf: float = _doc("Duration t_f in s.", Range(1e-2, 1e4, "s"))
+    start: tuple[float, float] = _doc("Initial end-effector position (x0, y0) in m; the arm starts at rest.", POSITION)
+    radius: float | None = _doc("r_d in m (circle only).", LENGTH, default=None)
+    length: float | None = _doc("l_d in m (figure8 only).", LENGTH, default=None)
+    width: float | None = _doc("w_d in m (figure8 only).", LENGTH, default=None)
     elbow: str = _doc("Inverse-kinematics branch: positive (q2 in (0, π), the default) or negative.",
                       default="positive")
 
@@ -124,18 +168,20 @@ class Simulation:
     """The closed-loop runs (paper Section IV)."""
 
     mass_scale: tuple[float, ...] = _doc(
-        "True masses M_i·(1 + s) for each s listed: the paper's three cases.", default=(0.0, 0.27, -0.27)
+        f"True masses M_i·(1 + s) for each s listed (at most {MAX_MASS_CASES}): the paper's three cases.",
+        Range(-0.99, 10.0), default=(0.0, 0.27, -0.27)
     )
     controllers: tuple[str, ...] = _doc("Controllers to run: proposed, componentwise, vector.",
                                         default=CONTROLLERS)
-    rtol: float = _doc("CVODES relative tolerance.", default=1e-8)
-    atol: float = _doc("CVODES absolute tolerance.", default=1e-8)
-    dt: float = _doc("Output grid step in s.", default=1e-3)
+    rtol: float = _doc("CVODES relative tolerance.", Range(1e-14, 0.1), default=1e-8)
+    atol: float = _doc("CVODES absolute tolerance.", Range(1e-14, 1.0), default=1e-8)
+    dt: float = _doc("Output grid step in s; at most t_f and at least t_f / 10^6 (samples per run).",
+               Range(1e-6, 1e3, "s"), default=1e-3)
     componentwise_gain: tuple[float, float] | None = _doc(
-        "U1, U2 of the relay baseline in N·m; default: sized by its existence condition.", default=None
+        "U1, U2 of the relay baseline in N·m; default: sized by its existence condition.", GAIN, default=None
     )
     vector_gain: float | None = _doc(
-        "U0 of the unit-vector baseline in N·m; default: sized by its existence condition.", default=None
+        "U0 of the unit-vector baseline in N·m; default: sized by its existence condition.", GAIN, default=None
     )
 
 
@@ -204,48 +250,66 @@ _TOML_KEY = {"lambda_": "lambda"}
 
 
 def _fmt(value: Any) -> str:
+    """The value as it reads in the spec, cut short so that the error stays one readable line."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**20:
+        return f"{str(value)[:12]}... ({len(str(abs(value)))}-digit integer)"  # < 4300 digits: tomllib limit
     try:
-        return json.dumps(value, allow_nan=True, ensure_ascii=False)
-    except (TypeError, ValueError):
-        return repr(value)
+        text = json.dumps(value, allow_nan=True, ensure_ascii=False)
+    except (TypeError, ValueError, RecursionError):
+        text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _number(path: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise SpecError(f"{path} = {_fmt(value)}: expected a number")
-    value = float(value)
+def _number(path: str, value: Any, integer: bool = False) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, int if integer else int | float):
+        raise SpecError(f"{path} = {_fmt(value)}: expected {'an integer' if integer else 'a number'}")
+    if integer:
+        return value
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond binary64
+        raise SpecError(f"{path} = {_fmt(value)}: too large a number") from None
     if not math.isfinite(value):
         raise SpecError(f"{path} = {_fmt(value)}: must be finite")
     return value
 
 
-def _convert(path: str, annotation: str, value: Any) -> Any:
-    """Convert a TOML value to the field's declared type (annotations are strings here)."""
+def _in_range(path: str, value: float | int, sane: Range | None) -> float | int:
+    if sane is not None and value not in sane:
+        raise SpecError(f"{path} = {_fmt(value)}: out of range {sane}")
+    return value
+
+
+def _numbers(path: str, value: Any, n: int | None, sane: Range | None) -> tuple[float, ...]:
+    """A list of ``n`` numbers (any positive count when None), each checked with its index in the path."""
+    if not isinstance(value, list) or (len(value) != n if n else not value):
+        want = f"a list of {n} numbers" if n else "a non-empty list of numbers"
+        raise SpecError(f"{path} = {_fmt(value)}: expected {want}")
+    return tuple(_in_range(f"{path}[{i}]", _number(f"{path}[{i}]", v), sane) for i, v in enumerate(value))
+
+
+def _convert(path: str, annotation: str, value: Any, sane: Range | None = None) -> Any:
+    """Convert a TOML value to the field's declared type (annotations are strings here) within its range."""
     optional = annotation.endswith(" | None")
     base = annotation.removesuffix(" | None")
     if value is None and optional:
         return None
-    if base == "float":
-        return _number(path, value)
-    if base == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise SpecError(f"{path} = {_fmt(value)}: expected an integer")
-        return value
+    if base in ("float", "int"):
+        return _in_range(path, _number(path, value, integer=base == "int"), sane)
     if base == "str":
         if not isinstance(value, str):
             raise SpecError(f"{path} = {_fmt(value)}: expected a string")
         return value
     if base == "tuple[float, float]":
-        if not isinstance(value, list) or len(value) != 2:
-            raise SpecError(f"{path} = {_fmt(value)}: expected a list of 2 numbers")
-        return tuple(_number(path, v) for v in value)
+        return _numbers(path, value, 2, sane)
     if base == "tuple[float, ...]":
-        if not isinstance(value, list) or not value:
-            raise SpecError(f"{path} = {_fmt(value)}: expected a non-empty list of numbers")
-        return tuple(_number(path, v) for v in value)
+        return _numbers(path, value, None, sane)
     if base == "tuple[str, ...]":
-        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+        if not isinstance(value, list) or not value:
             raise SpecError(f"{path} = {_fmt(value)}: expected a non-empty list of strings")
+        for i, v in enumerate(value):
+            if not isinstance(v, str):
+                raise SpecError(f"{path}[{i}] = {_fmt(v)}: expected a string")
         return tuple(value)
     raise AssertionError(f"no converter for {annotation}")  # a programming error, not a user one
 
@@ -263,7 +327,7 @@ def _build(cls: type, path: str, table: Any) -> Any:
             if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
                 raise SpecError(f"{path}.{key}: missing (required: {f.metadata['doc']})")
             continue
-        kwargs[f.name] = _convert(f"{path}.{key}", f.type, table[key])
+        kwargs[f.name] = _convert(f"{path}.{key}", f.type, table[key], f.metadata.get("range"))
     return cls(**kwargs)
 
 
@@ -273,58 +337,57 @@ def _check(cond: bool, path: str, value: Any, why: str) -> None:
 
 
 def _validate(spec: Spec) -> None:
-    arm, unc, ctl, bnd, sim = spec.arm, spec.uncertainty, spec.controller, spec.bounds, spec.simulation
-    _check(all(v > 0 for v in arm.lengths), "arm.lengths", list(arm.lengths), "lengths must be > 0")
-    _check(all(v > 0 for v in arm.masses), "arm.masses", list(arm.masses), "masses must be > 0")
-    _check(all(0 <= v < 1 for v in unc.mass), "uncertainty.mass", list(unc.mass), "each c_i must be in [0, 1)")
-    _check(unc.q2[0] < unc.q2[1], "uncertainty.q2", list(unc.q2), "range must be non-empty: lo < hi")
-    _check(all(v > 0 for v in ctl.lambda_), "controller.lambda", list(ctl.lambda_), "must be > 0")
-    _check(all(v > 0 for v in ctl.eta), "controller.eta", list(ctl.eta), "must be > 0")
-    _check(ctl.tanh_slope > 0, "controller.tanh_slope", ctl.tanh_slope, "must be > 0")
-    if ctl.boundary_layer is not None:
-        _check(ctl.boundary_layer > 0, "controller.boundary_layer", ctl.boundary_layer, "must be > 0")
+    """The checks that involve more than one number; each number's own range was checked by :func:`_build`."""
+    unc, ctl, sim = spec.uncertainty, spec.controller, spec.simulation
+    lo, hi = unc.q2
+    _check(lo < hi, "uncertainty.q2", list(unc.q2), "range must be non-empty: lo < hi")
+    # wider than one period is the same set of angles as one period: refuse rather than bisect a huge range
+    _check(hi - lo <= TWO_PI, "uncertainty.q2", list(unc.q2),
+           f"wider than one period 2π (the same angles as [{lo:g}, {lo:g} + 2π]): give at most 2π")
     _check(ctl.formulation in FORMULATIONS, "controller.formulation", ctl.formulation,
            f"must be one of {', '.join(FORMULATIONS)}")
-    _check(0 < bnd.rel_tol < 1, "bounds.rel_tol", bnd.rel_tol, "must be in (0, 1)")
-    _check(0 < bnd.abs_tol < 1, "bounds.abs_tol", bnd.abs_tol, "must be in (0, 1)")
-    _check(bnd.max_boxes > 0, "bounds.max_boxes", bnd.max_boxes, "must be > 0")
-    _check(bnd.starts >= 0, "bounds.starts", bnd.starts, "must be >= 0")
+    _check(len(spec.trajectory) <= MAX_TRAJECTORIES, "trajectory", len(spec.trajectory),
+           f"at most {MAX_TRAJECTORIES} [[trajectory]] tables")
     names = [t.name for t in spec.trajectory]
     for i, t in enumerate(spec.trajectory):
         p = f"trajectory[{i}]"
-        _check(t.name.replace("-", "").replace("_", "").isalnum(), f"{p}.name", t.name,
-               "use letters, digits, '-' and '_'")
+        _check(0 < len(t.name) <= MAX_NAME and t.name.replace("-", "").replace("_", "").isalnum()
+               and t.name.isascii(), f"{p}.name", t.name,
+               f"use 1 to {MAX_NAME} ASCII letters, digits, '-' and '_'")
         _check(names.count(t.name) == 1, f"{p}.name", t.name, "names must be unique")
         _check(t.kind in ("circle", "figure8"), f"{p}.kind", t.kind, "must be circle or figure8")
-        _check(t.tf > 0, f"{p}.tf", t.tf, "must be > 0")
         _check(t.elbow in ("positive", "negative"), f"{p}.elbow", t.elbow, "must be positive or negative")
         if t.kind == "circle":
-            _check(t.radius is not None and t.radius > 0, f"{p}.radius", t.radius, "a circle needs radius > 0")
+            _check(t.radius is not None, f"{p}.radius", t.radius, "a circle needs radius")
             _check(t.length is None and t.width is None, f"{p}.length", t.length, "not a circle's key")
         else:
-            _check(t.length is not None and t.length > 0, f"{p}.length", t.length, "figure8 needs length > 0")
-            _check(t.width is not None and t.width > 0, f"{p}.width", t.width, "figure8 needs width > 0")
+            _check(t.length is not None, f"{p}.length", t.length, "figure8 needs length")
+            _check(t.width is not None, f"{p}.width", t.width, "figure8 needs width")
             _check(t.radius is None, f"{p}.radius", t.radius, "not a figure8's key")
-    _check(all(-1 < s for s in sim.mass_scale), "simulation.mass_scale", list(sim.mass_scale),
-           "each scale must be > -1 (masses stay positive)")
-    for c in sim.controllers:
-        _check(c in CONTROLLERS, "simulation.controllers", list(sim.controllers),
-               f"unknown controller {c!r}; known: {', '.join(CONTROLLERS)}")
-    _check(sim.rtol > 0 and sim.atol > 0, "simulation.rtol", [sim.rtol, sim.atol], "tolerances must be > 0")
-    _check(sim.dt > 0, "simulation.dt", sim.dt, "must be > 0")
-    if sim.componentwise_gain is not None:
-        _check(all(v > 0 for v in sim.componentwise_gain), "simulation.componentwise_gain",
-               list(sim.componentwise_gain), "must be > 0")
-    if sim.vector_gain is not None:
-        _check(sim.vector_gain > 0, "simulation.vector_gain", sim.vector_gain, "must be > 0")
+        _check(sim.dt <= t.tf, "simulation.dt", sim.dt, f"longer than {p}.tf = {t.tf:g}")
+        _check(t.tf / sim.dt <= MAX_SAMPLES, "simulation.dt", sim.dt,
+               f"{p}.tf / dt = {t.tf / sim.dt:.3g} output samples, more than {MAX_SAMPLES:.0e}")
+    _check(len(sim.mass_scale) <= MAX_MASS_CASES, "simulation.mass_scale", len(sim.mass_scale),
+           f"at most {MAX_MASS_CASES} mass cases")
+    for i, c in enumerate(sim.controllers):
+        _check(c in CONTROLLERS, f"simulation.controllers[{i}]", c,
+               f"unknown controller; known: {', '.join(CONTROLLERS)}")
+        _check(sim.controllers.count(c) == 1, f"simulation.controllers[{i}]", c, "listed twice")
 
 
 def parse_spec(text: str, source: str = "spec") -> Spec:
     """Parse and validate TOML text; raise :class:`SpecError` on any problem."""
+    if text.startswith("\ufeff"):
+        raise SpecError(f"{source}: starts with a UTF-8 byte-order mark (BOM), which TOML does not allow: "
+                        "save the file as UTF-8 without BOM")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"{source}: not valid TOML: {str(exc).splitlines()[0]}") from None
+    except RecursionError:  # tomllib parses nested arrays recursively
+        raise SpecError(f"{source}: not valid TOML: arrays nested too deeply") from None
+    except ValueError as exc:  # tomllib lets int() refuse an integer of more than 4300 digits
+        raise SpecError(f"{source}: not valid TOML: {str(exc).splitlines()[0][:80]}") from None
     return spec_from_dict(data)
 
 
@@ -338,7 +401,10 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
             return [drop_none(v) for v in obj]
         return obj
 
-    data = drop_none(data)
+    try:
+        data = drop_none(data)
+    except RecursionError:
+        raise SpecError("spec: nested too deeply") from None
     if not isinstance(data, dict):
         raise SpecError(f"spec = {_fmt(data)}: expected a table")
     known = {_TOML_KEY.get(f.name, f.name): f for f in dataclasses.fields(Spec)}

@@ -19,7 +19,8 @@ absolute value (and of ‖ΔG‖₂ for ``delta_G_norm2``):
 * an entry that is identically zero on the box is proved zero by exact simplification in sympy (status
   ``zero``), not bounded.
 
-``python -m verify.bounds [SPEC] --out DIR`` runs the whole certificate (see :mod:`verify.cli`).
+``python -m verify.bounds [SPEC] --out DIR`` runs the whole certificate: :mod:`verify.bounds.__main__` calls
+:func:`verify.cli.main`, so the command and this module are one module, imported once.
 """
 
 from __future__ import annotations
@@ -34,11 +35,11 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from .graph import Program
-from .interval import NumpyIntervals
-from .model import box_expressions, spectral_norm_sym2
-from .simplify import SYMBOLS, Constants, simplify_entry, to_casadi
-from .spec import Spec
+from ..graph import Program
+from ..interval import NumpyIntervals
+from ..model import box_expressions, spectral_norm_sym2
+from ..simplify import SYMBOLS, Constants, simplify_entry, to_casadi
+from ..spec import Spec
 
 __all__ = [
     "BOUND_NAMES",
@@ -581,10 +582,3 @@ def compute_bounds(
             out[name] = MatrixBound(((res[0], res[1]), (res[2], res[3])))  # _ENTRIES is row-major
     return out
 
-
-if __name__ == "__main__":
-    import sys
-
-    from .cli import main
-
-    sys.exit(main())
