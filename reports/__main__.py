@@ -1,8 +1,12 @@
-"""``python -m reports [SPEC] --out DIR [--cert FILE] [--sim DIR]``: the HTML and PDF report of a design.
+"""python -m reports [SPEC] --out DIR [--cert FILE] [--sim DIR]: the HTML and PDF report of a design.
 
-What is not given is computed: the certificate with ``verify.certify`` (written to DIR/certificate.json), the
-simulation with the sim package (written to DIR/sim/). Writes DIR/report.html and DIR/report.pdf atomically.
-Exit codes: 0 written, 1 a computation failed, 2 bad input (one line on stderr, nothing written).
+What is not given is computed: the certificate (as python -m verify.bounds; kept as DIR/certificate.json) and
+the simulation (as python -m sim; kept in DIR/sim/). Every input (spec, references, certificate, simulation
+folder, --out) is checked before the first long step, and the certificate is written only once the simulation
+has succeeded. Writes DIR/report.html and DIR/report.pdf atomically.
+
+Exit codes: 0 written; 1 a computation failed (undecided certificate, integrator failure); 2 bad input (one line
+on stderr, nothing written).
 """
 
 from __future__ import annotations
@@ -17,21 +21,22 @@ from rich.console import Console
 
 from reports.content import has_gains
 from reports.data import ReportInputError, load_certificate_file, load_sim
-from verify.cli import OneLineParser
+from verify.cli import OneLineParser, command_name, writable_dir
 from verify.spec import SpecError, load_spec, spec_sha256
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = OneLineParser(prog="python -m reports", description=__doc__.splitlines()[0])
+    p = OneLineParser(prog=command_name("reports", "smc-report"), description=__doc__)
     p.add_argument("spec", nargs="?", help="design spec (TOML); default: the paper's design")
-    p.add_argument("--out", metavar="DIR", required=True, help="write DIR/report.html and DIR/report.pdf")
+    p.add_argument("--out", metavar="DIR", required=True, type=writable_dir,
+                   help="write DIR/report.html and DIR/report.pdf (checked writable first)")
     p.add_argument("--cert", metavar="FILE", help="reuse this certificate.json instead of computing it")
     p.add_argument("--sim", metavar="DIR", help="reuse this simulation folder (metrics.json, <run>.npz)")
     return p
 
 
 def _command(args: argparse.Namespace) -> str:
-    parts = ["python", "-m", "reports"] + ([args.spec] if args.spec else []) + ["--out", args.out]
+    parts = ["python", "-m", "reports"] + ([args.spec] if args.spec else []) + ["--out", str(args.out)]
     for flag, value in (("--cert", args.cert), ("--sim", args.sim)):
         if value:
             parts += [flag, value]
@@ -41,11 +46,9 @@ def _command(args: argparse.Namespace) -> str:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     err = Console(stderr=True, highlight=False)
-    out = Path(args.out)
+    out = args.out
     start = time.perf_counter()
     try:
-        if out.exists() and not out.is_dir():
-            raise ReportInputError(f"--out {out}: exists and is not a directory")
         spec = load_spec(args.spec)
         cert = load_certificate_file(args.cert) if args.cert else None
         if cert is not None and cert["spec_sha256"] != spec_sha256(spec):
@@ -56,6 +59,16 @@ def main(argv: list[str] | None = None) -> int:
                 raise ReportInputError(f"--cert {args.cert}: made for another spec than the default; pass that "
                                        "SPEC (or --sim) to simulate it")
         sim = load_sim(args.sim, cert) if args.sim else None
+        if sim is not None and sim.metrics.get("spec_sha256") != spec_sha256(spec) and cert is None:
+            raise ReportInputError(f"--sim {args.sim}: metrics.json was made for another spec than "
+                                   f"{args.spec or 'the default'}")
+        if sim is None:  # a reference outside the workspace is refused now, not after the certificate
+            from sim import SimError, references
+
+            try:
+                refs = references(spec)
+            except SimError as exc:
+                raise ReportInputError(str(exc)) from None
     except (SpecError, ReportInputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -63,13 +76,18 @@ def main(argv: list[str] | None = None) -> int:
     from reports import render_report, write_report  # heavy imports once the input is known to be good
     from verify.certificate import write_certificate
 
-    if cert is None:
+    computed = cert is None
+    if computed:
         from verify import certify
+        from verify.bounds import BoundsError
 
-        with err.status("certificate: starting") as status:
-            cert = certify(spec, progress=lambda msg: status.update(f"certificate: {msg}"))
-        write_certificate(out / "certificate.json", cert)
-        err.print(f"wrote {out / 'certificate.json'} ({time.perf_counter() - start:.1f} s)")
+        try:
+            with err.status("certificate: starting") as status:
+                cert = certify(spec, progress=lambda msg: status.update(f"certificate: {msg}"))
+        except BoundsError as exc:  # as python -m verify.bounds: nothing sound to report, nothing written
+            print(f"error: certificate undecided: {exc}", file=sys.stderr)
+            return 1
+        err.print(f"certificate: {cert['verdict']} ({time.perf_counter() - start:.1f} s)")
         if sim is not None:
             try:
                 sim = load_sim(args.sim, cert)
@@ -79,10 +97,13 @@ def main(argv: list[str] | None = None) -> int:
     if sim is None and not has_gains(cert):
         err.print(f"simulation skipped: no feasible gains ({cert['verdict']})")
     elif sim is None:
-        code = _simulate(spec, cert, out / "sim", err)
+        code = _simulate(spec, cert, refs, out / "sim", err)
         if code:
             return code
         sim = load_sim(out / "sim", cert)
+    if computed:  # written only now, so that a failed simulation leaves no certificate behind
+        write_certificate(out / "certificate.json", cert)
+        err.print(f"wrote {out / 'certificate.json'}")
     t0 = time.perf_counter()
     with err.status("report: drawing figures, laying out HTML and PDF"):
         html, pdf = render_report(cert, sim, _command(args))
@@ -94,14 +115,15 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _simulate(spec, cert, folder: Path, err: Console) -> int:
-    """Run the sweep into ``folder``: 0, or the exit code of a failure (already reported)."""
+def _simulate(spec, cert, refs, folder: Path, err: Console) -> int:
+    """Run the sweep on the checked references ``refs`` into ``folder``: 0, or the exit code of a failure
+    (already reported)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from sim import SimError, prepare, run_sweep, write_outputs
 
     try:
-        setup = prepare(spec, cert)
+        setup = prepare(spec, cert, refs)
     except SimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

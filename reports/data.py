@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from verify.certificate import certificate_hash
+from verify.certificate import JSONReadError, certificate_hash, read_json
 
 __all__ = ["ReportInputError", "SimData", "RUN_ARRAYS", "check_certificate", "load_certificate_file", "load_sim"]
 
@@ -93,12 +93,9 @@ def check_certificate(cert: Any, where: str = "certificate") -> None:
 def load_certificate_file(path: str | Path) -> dict[str, Any]:
     """Read and check a certificate file."""
     try:
-        with open(path, encoding="utf-8") as fh:
-            cert = json.load(fh)
-    except OSError as exc:
-        raise ReportInputError(f"{path}: cannot read: {exc.strerror}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ReportInputError(f"{path}: not valid JSON: {str(exc).splitlines()[0]}") from None
+        cert = read_json(path)
+    except JSONReadError as exc:
+        raise ReportInputError(str(exc)) from None
     check_certificate(cert, str(path))
     return cert
 
@@ -120,11 +117,11 @@ def load_sim(folder: str | Path, cert: dict[str, Any] | None = None) -> SimData:
     folder = Path(folder)
     path = folder / "metrics.json"
     try:
-        metrics = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ReportInputError(f"{path}: cannot read: {exc.strerror}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ReportInputError(f"{path}: not valid JSON: {str(exc).splitlines()[0]}") from None
+        metrics = read_json(path)
+    except JSONReadError as exc:
+        raise ReportInputError(str(exc)) from None
+    if not isinstance(metrics, dict):
+        raise ReportInputError(f"{path}: expected a JSON object")
     runs = _get(metrics, "runs", str(path))
     if not isinstance(runs, list) or not runs:
         raise ReportInputError(f"{path}: runs = {json.dumps(runs)[:40]}: expected a non-empty list")

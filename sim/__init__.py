@@ -12,7 +12,7 @@ from .closedloop import ClosedLoop, RunResult, output_grid
 from .controllers import LAWS, ControlLaw, baseline_gains, control_law
 from .errors import SimError
 from .metrics import in_certified_box, peak_torque, reach_times, reachability, run_metrics, run_name, torque_floor
-from .sweep import Setup, Sweep, check_certificate, prepare, run_sweep, simulate_batch, write_outputs
+from .sweep import Setup, Sweep, check_certificate, prepare, references, run_sweep, simulate_batch, write_outputs
 from .trajectories import Reference, end_effector, reference, world_path
 
 __all__ = [
@@ -20,5 +20,5 @@ __all__ = [
     "ControlLaw", "LAWS", "control_law", "baseline_gains",
     "ClosedLoop", "RunResult", "output_grid",
     "reach_times", "reachability", "peak_torque", "torque_floor", "in_certified_box", "run_name", "run_metrics",
-    "Setup", "Sweep", "prepare", "check_certificate", "run_sweep", "simulate_batch", "write_outputs",
+    "Setup", "Sweep", "prepare", "references", "check_certificate", "run_sweep", "simulate_batch", "write_outputs",
 ]

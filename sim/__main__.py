@@ -1,12 +1,16 @@
-"""``python -m sim [SPEC] --out DIR [--cert CERT.json]``: the simulation sweep of paper Section IV.
+"""python -m sim [SPEC] --out DIR [--cert CERT.json]: the simulation sweep of paper Section IV.
 
-Bad input (spec, certificate, reference) -> one line on stderr, exit 2, nothing written. An integrator
-failure -> one line saying where and why, exit 1, nothing written.
+Runs every controller x reference x mass case of the spec in closed loop (CasADi CVODES), prints a Table III
+analogue with its legend and writes DIR/metrics.json and one DIR/<run>.npz per run. With no --cert the
+certificate is computed first (as python -m verify.bounds does).
+
+Exit codes: 0 written; 1 a computation failed (the certificate is undecided, or the integrator failed: one line
+saying where and why, nothing written); 2 bad input (spec, certificate, reference, --out: one line on stderr,
+nothing written).
 """
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 
@@ -14,22 +18,20 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from verify.cli import OneLineParser
+from verify.certificate import JSONReadError, read_json
+from verify.cli import OneLineParser, command_name, writable_dir
 from verify.spec import SpecError, load_spec
 
 from .errors import SimError
-from .sweep import Sweep, prepare, run_sweep, write_outputs
+from .sweep import Sweep, prepare, references, run_sweep, write_outputs
 
 
 def _certificate(spec, path):
     if path is not None:
         try:
-            with open(path, encoding="utf-8") as fh:
-                return json.load(fh)
-        except OSError as exc:
-            raise SimError(f"--cert {path}: cannot read: {exc.strerror}") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise SimError(f"--cert {path}: not valid JSON: {exc}") from None
+            return read_json(path)
+        except JSONReadError as exc:
+            raise SimError(f"--cert {exc}") from None
     if "proposed" not in spec.simulation.controllers:
         return None
     import verify
@@ -58,19 +60,33 @@ def _table(sweep: Sweep) -> Table:
     return table
 
 
+LEGEND = ("in box: yes if the run lies in the certified box (NO: outside it, nothing is claimed for it); "
+          "INE = ∫‖e‖₂dt; INU = ∫‖u‖₂dt; peak |u_i| in N·m; reach t_i: first time |s_i| ≤ δ in s (-: never); "
+          "violations: output samples with |s_i| ≥ δ where s_i·ṡ_i ≤ -η_i|s_i| fails (a simulation grid, not a "
+          "proof); torque floor: INU of the nominal inverse dynamics along the reference.")
+
+
 def main(argv=None) -> int:
-    parser = OneLineParser(prog="python -m sim", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog=command_name("sim", "smc-sim"), description=__doc__)
     parser.add_argument("spec", nargs="?", default=None, help="spec TOML (default: the paper's design)")
-    parser.add_argument("--out", required=True, help="output folder for metrics.json and <run>.npz")
-    parser.add_argument("--cert", default=None, help="certificate JSON (default: verify.certify(spec))")
+    parser.add_argument("--out", metavar="DIR", required=True, type=writable_dir,
+                        help="output folder for metrics.json and <run>.npz (checked writable first)")
+    parser.add_argument("--cert", metavar="CERT.json", default=None,
+                        help="certificate JSON (default: computed from the spec, as python -m verify.bounds)")
     args = parser.parse_args(argv)
     err = Console(stderr=True)
+    from verify.bounds import BoundsError
+
     try:
         spec = load_spec(args.spec)
-        setup = prepare(spec, _certificate(spec, args.cert))
+        refs = references(spec)  # refuse a bad reference before the certificate is computed
+        setup = prepare(spec, _certificate(spec, args.cert), refs)
     except (SpecError, SimError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except BoundsError as exc:  # as python -m verify.bounds: no sound certificate to simulate with
+        print(f"error: certificate undecided: {exc}", file=sys.stderr)
+        return 1
     runs = len(spec.trajectory) * len(spec.simulation.controllers) * len(spec.simulation.mass_scale)
     start = time.perf_counter()
     try:
@@ -85,6 +101,7 @@ def main(argv=None) -> int:
     written = write_outputs(sweep, args.out)
     console = Console() if sys.stdout.isatty() else Console(width=160)
     console.print(_table(sweep))
+    console.print(LEGEND, markup=False, highlight=False)
     if setup.gains is not None:
         console.print(f"proposed: gains of formulation {setup.gains.formulation!r}; certificate verdict "
                       f"{setup.certificate_verdict!r}", markup=False, highlight=False)

@@ -28,7 +28,8 @@ from .errors import SimError
 from .metrics import run_metrics, torque_floor
 from .trajectories import Reference, reference
 
-__all__ = ["Setup", "Sweep", "prepare", "check_certificate", "run_sweep", "simulate_batch", "write_outputs",
+__all__ = ["Setup", "Sweep", "prepare", "references", "check_certificate", "run_sweep", "simulate_batch",
+           "write_outputs",
            "NPZ_ARRAYS"]
 
 NPZ_ARRAYS = ("t", "q", "qdot", "r", "rdot", "rddot", "e", "s", "sdot", "u", "K", "ee", "ee_ref")
@@ -74,10 +75,17 @@ class Setup:
     certificate_verdict: str | None = None
 
 
-def prepare(spec: Spec, certificate: dict[str, Any] | None) -> Setup:
-    """Validate references and certificate; build the gain law (if ``proposed`` runs) and baseline gains."""
+def references(spec: Spec) -> dict[str, Reference]:
+    """Every reference of the spec by name, validated (workspace, elbow singularity): :class:`SimError` if not."""
+    return {t.name: reference(t, spec.arm) for t in spec.trajectory}
+
+
+def prepare(spec: Spec, certificate: dict[str, Any] | None,
+            refs: dict[str, Reference] | None = None) -> Setup:
+    """Validate references (unless ``refs`` from :func:`references` is given) and certificate; build the gain law
+    (if ``proposed`` runs) and baseline gains."""
     model = ArmModel(spec.arm)
-    refs = {t.name: reference(t, spec.arm) for t in spec.trajectory}
+    refs = references(spec) if refs is None else refs
     gains = None
     if "proposed" in spec.simulation.controllers:
         if certificate is None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import platform
 import tempfile
@@ -24,6 +25,9 @@ __all__ = [
     "write_atomic",
     "write_certificate",
     "load_certificate",
+    "read_json",
+    "JSONReadError",
+    "MAX_JSON_DEPTH",
     "software_versions",
 ]
 
@@ -79,10 +83,67 @@ def write_certificate(path: str | Path, doc: dict[str, Any]) -> None:
     write_atomic(path, json.dumps(doc, indent=1, sort_keys=True, ensure_ascii=False, allow_nan=False) + "\n")
 
 
+MAX_JSON_DEPTH = 32
+"""Deepest nesting of arrays and objects accepted in an input JSON file (a certificate is 5 deep)."""
+
+
+class JSONReadError(ValueError):
+    """A JSON input that cannot be used; the message is one line: the file and why."""
+
+
+def _too_deep(obj: Any, limit: int) -> bool:
+    """Whether ``obj`` nests deeper than ``limit``; iterative, so that it cannot itself overflow the stack."""
+    stack = [(obj, 0)]
+    while stack:
+        cur, depth = stack.pop()
+        if isinstance(cur, dict | list):
+            if depth >= limit:
+                return True
+            stack.extend((v, depth + 1) for v in (cur.values() if isinstance(cur, dict) else cur))
+    return False
+
+
+def read_json(path: str | Path) -> Any:
+    """Read a JSON input file, refusing what no writer of this project produces.
+
+    Refused with :class:`JSONReadError` (one line): an unreadable file, invalid JSON or UTF-8, ``NaN`` /
+    ``Infinity`` and numbers that overflow binary64 (``1e400``), integers of more than 18 digits, and
+    nesting deeper than :data:`MAX_JSON_DEPTH` (the parser recurses; a 5000-deep array would overflow it).
+    """
+
+    def finite(text: str) -> float:
+        value = float(text)
+        if not math.isfinite(value):
+            raise JSONReadError(f"{path}: number {text[:40]} is not a finite binary64 number")
+        return value
+
+    def no_constant(name: str) -> Any:
+        raise JSONReadError(f"{path}: non-finite number {name}")
+
+    def small_int(text: str) -> int:
+        if len(text.lstrip("-")) > 18:  # no count or index this project writes comes near 10^18
+            raise JSONReadError(f"{path}: integer {text[:12]}... ({len(text.lstrip('-'))} digits) is too large")
+        return int(text)
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh, parse_float=finite, parse_int=small_int, parse_constant=no_constant)
+    except JSONReadError:
+        raise
+    except OSError as exc:
+        raise JSONReadError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except RecursionError:
+        raise JSONReadError(f"{path}: not valid JSON: nested too deeply") from None
+    except (ValueError, UnicodeDecodeError) as exc:  # JSONDecodeError, bad UTF-8, int() digit limit
+        raise JSONReadError(f"{path}: not valid JSON: {str(exc).splitlines()[0][:100]}") from None
+    if _too_deep(doc, MAX_JSON_DEPTH):
+        raise JSONReadError(f"{path}: nested deeper than {MAX_JSON_DEPTH} levels")
+    return doc
+
+
 def load_certificate(path: str | Path) -> dict[str, Any]:
-    """Read a certificate file (no checking: that is :mod:`verify.check`)."""
-    with open(path, encoding="utf-8") as fh:
-        return json.load(fh)
+    """Read a certificate file with :func:`read_json` (no checking of the content: that is :mod:`verify.check`)."""
+    return read_json(path)
 
 
 NUMERICAL_PACKAGES = ("casadi", "cvxpy", "clarabel", "numpy", "scipy", "python-flint", "mpmath", "sympy")

@@ -33,7 +33,7 @@ from typing import Any
 
 from flint import arb, ctx
 
-from .certificate import certificate_hash
+from .certificate import JSONReadError, certificate_hash, read_json
 from .exact import (
     check_m_certificate,
     exact_float,
@@ -343,14 +343,6 @@ def check_certificate(doc: Any) -> list[str]:
     return r.failures
 
 
-def _load(path: str) -> Any:
-    def no_constant(name: str) -> Any:
-        raise ValueError(f"non-finite number {name}")
-
-    with open(path, encoding="utf-8") as fh:
-        return json.load(fh, parse_constant=no_constant)
-
-
 def rederive(doc: Any) -> list[str]:
     """Recompute the sound bounds of the certificate's spec with :mod:`verify.bounds` (CasADi) and require every
     stored upper bound to be at least the recomputed one: then the stored bounds hold over the whole box, and
@@ -379,32 +371,45 @@ def rederive(doc: Any) -> list[str]:
     return failures
 
 
+_HELP = """python -m verify.check CERT.json [--rederive]: re-verify a certificate from its own numbers.
+
+Checks, without CasADi or cvxpy: the schema; the sha256 and spec_sha256 hashes; the box; every stored bound
+against its witness, evaluated rigorously in ball arithmetic (python-flint arb) from an independent closed-form
+model; xi = I - B and tau*I - B of each formulation, their M-matrix certificates and the symmetric-PD test in
+exact rationals; tau; the gains; the verdict; and a refutation grid over the box (no stored upper bound may be
+exceeded). What the stored numbers cannot prove is that each upper bound holds at every point of the box:
+--rederive recomputes the sound bounds (imports CasADi) and requires the stored ones to be at least as large.
+
+Exit codes: 0 valid, 1 invalid (one line per failure), 2 unreadable or bad arguments (one line on stderr).
+"""
+
+
 def main(argv: list[str] | None = None) -> int:
     """CLI: ``python -m verify.check CERT.json [--rederive]``; exit 0 valid, 1 invalid, 2 unreadable."""
-    argv = sys.argv[1:] if argv is None else argv
-    flags = {a for a in argv if a.startswith("--")}
-    paths = [a for a in argv if not a.startswith("--")]
-    if len(paths) != 1 or flags - {"--rederive"}:
-        print("usage: python -m verify.check CERT.json [--rederive]", file=sys.stderr)
-        return 2
-    path = paths[0]
+    from .cli import OneLineParser, command_name
+
+    parser = OneLineParser(prog=command_name("verify.check", "smc-check"), description=_HELP)
+    parser.add_argument("cert", metavar="CERT.json", help="the certificate to re-verify")
+    parser.add_argument("--rederive", action="store_true",
+                        help="also recompute the sound bounds (CasADi) and require the stored ones to cover them")
+    args = parser.parse_args(argv)
+    path = args.cert
     try:
-        doc = _load(path)
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc).splitlines()[0]
-        print(f"unreadable: {path}: {reason}", file=sys.stderr)
+        doc = read_json(path)
+    except JSONReadError as exc:
+        print(f"unreadable: {exc}", file=sys.stderr)
         return 2
     try:
         failures = check_certificate(doc)
-    except (KeyError, TypeError, ValueError, IndexError, ZeroDivisionError, OverflowError) as exc:
-        failures = [f"malformed certificate: {type(exc).__name__}: {exc}"]
-    if not failures and "--rederive" in flags:
+    except (KeyError, TypeError, ValueError, IndexError, ZeroDivisionError, OverflowError, RecursionError) as exc:
+        failures = [f"malformed certificate: {type(exc).__name__}: {str(exc)[:200]}"]
+    if not failures and args.rederive:
         failures = rederive(doc)
     if failures:
         for line in failures:
             print(f"invalid: {line}")
         return 1
-    how = "; bounds re-derived" if "--rederive" in flags else ""
+    how = "; bounds re-derived" if args.rederive else ""
     print(f"valid: {path}: verdict {doc['verdict']}, sha256 {doc['sha256'][:16]}...{how}")
     return 0
 
