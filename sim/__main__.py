@@ -66,14 +66,18 @@ LEGEND = ("in box: yes if the run lies in the certified box (NO: outside it, not
           "proof); torque floor: INU of the nominal inverse dynamics along the reference.")
 
 
-def main(argv=None) -> int:
+def _parser() -> OneLineParser:
     parser = OneLineParser(prog=command_name("sim", "smc-sim"), description=__doc__)
     parser.add_argument("spec", nargs="?", default=None, help="spec TOML (default: the paper's design)")
     parser.add_argument("--out", metavar="DIR", required=True, type=writable_dir,
                         help="output folder for metrics.json and <run>.npz (checked writable first)")
     parser.add_argument("--cert", metavar="CERT.json", default=None,
                         help="certificate JSON (default: computed from the spec, as python -m verify.bounds)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
     err = Console(stderr=True)
     from verify.bounds import BoundsError
 

@@ -384,15 +384,19 @@ Exit codes: 0 valid, 1 invalid (one line per failure), 2 unreadable or bad argum
 """
 
 
-def main(argv: list[str] | None = None) -> int:
-    """CLI: ``python -m verify.check CERT.json [--rederive]``; exit 0 valid, 1 invalid, 2 unreadable."""
-    from .cli import OneLineParser, command_name
+def _parser():
+    from .cli import OneLineParser, command_name  # argparse with one-line errors; no CasADi
 
     parser = OneLineParser(prog=command_name("verify.check", "smc-check"), description=_HELP)
     parser.add_argument("cert", metavar="CERT.json", help="the certificate to re-verify")
     parser.add_argument("--rederive", action="store_true",
                         help="also recompute the sound bounds (CasADi) and require the stored ones to cover them")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """CLI: ``python -m verify.check CERT.json [--rederive]``; exit 0 valid, 1 invalid, 2 unreadable."""
+    args = _parser().parse_args(argv)
     path = args.cert
     try:
         doc = read_json(path)

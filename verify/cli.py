@@ -100,6 +100,17 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+# Printed under each table, so that every status word is explained where it is shown (the README repeats them).
+BOUNDS_LEGEND = ("status: closed = refined until upper ≤ lower·(1 + rel_tol) (or, for a sup ≈ 0, within abs_tol of "
+                 "the matrix's largest entry); budget = bounds.max_boxes ran out first: upper is still sound, the gap "
+                 "is as shown; zero = the entry is identically zero on the box, proved by exact cancellation.")
+XI_LEGEND = ("M-matrix / PD / τI − B: True = certified (exact re-check of the LP/SDP answer), False = refuted exactly, "
+             "None = undecided (no clean solver answer; never counted as certified).")
+MAXUNC_LEGEND = ("uniform c: largest certified c1 = c2 = c (bisection); paper's incremental algorithm: the last c of "
+                 "its 0.01 steps whose symmetric part was PD; frontier points: certified (c1, c2) corners found, one "
+                 "per ray of the search (max_uncertainty.<formulation>.frontier in the certificate).")
+
+
 def _fmt_point(w) -> str:
     return f"({w[0]:+.4g} kg, {w[1]:+.4g} kg, {w[2]:.4f} rad)"
 
@@ -126,6 +137,7 @@ def summary(doc: dict, console: Console) -> None:
                           f"{b['lower'][i][j]:.7g}", f"{b['gap'][i][j]:.1e}", _fmt_point(b["witness"][i][j]),
                           b["status"][i][j])
     console.print(t)
+    console.print(BOUNDS_LEGEND, markup=False, highlight=False)
     x = Table(title="ξ = I − B: K ≥ ξ⁻¹|φ̂| feasible iff ξ is a nonsingular M-matrix (paper: Remark 2 asks PD)")
     tau = f"τI − B M-matrix, τ = {doc['gains']['tau']:.4f}"
     for col in ("formulation", "ξ", "M-matrix", "x (certificate)", "sym. part PD (margin)", tau):
@@ -138,6 +150,7 @@ def summary(doc: dict, console: Console) -> None:
                   if e["symmetric_pd"]["margin"] is not None else str(e["symmetric_pd"]["holds"]),
                   str(e["tau"]["m_matrix"]["holds"]))
     console.print(x)
+    console.print(XI_LEGEND, markup=False, highlight=False)
     if "max_uncertainty" in doc:
         m = Table(title="Maximal allowable uncertainty (c1 = c2 = c)")
         for col in ("formulation", "uniform c (τ = 1)", f"uniform c (τ = {doc['gains']['tau']:.4f})",
@@ -147,6 +160,7 @@ def summary(doc: dict, console: Console) -> None:
             m.add_row(f, f"{e['uniform']:.4f}", f"{e['uniform_tau']:.4f}", f"{e['incremental']:.4f}",
                       str(len(e["frontier"])))
         console.print(m)
+        console.print(MAXUNC_LEGEND, markup=False, highlight=False)
     style = {"certified": "bold green", "not_certified": "bold red", "undecided": "bold yellow"}[doc["verdict"]]
     console.print(verdict_line(doc), style=style, highlight=False, soft_wrap=True)
 
