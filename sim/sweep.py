@@ -51,6 +51,8 @@ def check_certificate(spec: Spec, certificate: dict[str, Any]) -> None:
         if certificate_hash(certificate) != certificate["sha256"]:
             raise SimError(f"certificate.sha256 = {certificate['sha256']!r}: does not match the content")
     if "spec" in certificate:
+        if not isinstance(certificate["spec"], dict):
+            raise SimError(f"certificate.spec = {json.dumps(certificate['spec'])[:60]}: expected a JSON object")
         mine, theirs = spec_to_dict(spec), dict(certificate["spec"])
         # the formulation only selects which of the certified gain laws the simulation uses
         mine["controller"].pop("formulation", None)

@@ -365,7 +365,7 @@ SPEC_CASES["bom"] = (None, None, "byte-order mark")
 
 
 @pytest.mark.parametrize("label", [
-    pytest.param(k, marks=[] if k in ("bom", "5000-deep array", "400-digit integer") else [pytest.mark.slow])
+    pytest.param(k, marks=[] if k in ("bom", "5000-deep array", "q2 to 1e308") else [pytest.mark.slow])
     for k in SPEC_CASES])
 def test_cli_refuses_hostile_spec(tmp_path, label):
     old, new, needle = SPEC_CASES[label]
@@ -415,3 +415,71 @@ def test_reports_refuses_a_reference_outside_the_workspace_before_the_certificat
     _one_line(_run("-m", "reports", str(spec), "--out", str(out), timeout=60), 2, "trajectory 'circle'",
               "leaves the workspace")
     assert not out.exists()  # no certificate.json left behind
+
+
+GARBAGE = [None, 5, -1e300, "x", [], {}, [1], [[1, 2]], True]
+
+
+def _mutations(doc: dict, levels: int = 2):
+    """``doc`` with each field of its first ``levels`` levels replaced by each garbage value, resealed."""
+    import copy
+
+    from verify.certificate import seal
+
+    paths = [[k] for k in doc if k != "sha256"]
+    if levels > 1:
+        paths += [[k, j] for k in doc if isinstance(doc[k], dict) for j in doc[k]]
+    for path in paths:
+        for g in GARBAGE:
+            bad = copy.deepcopy(doc)
+            cur = bad
+            for k in path[:-1]:
+                cur = cur[k]
+            cur[path[-1]] = g
+            bad.pop("sha256", None)
+            yield "/".join(path), g, seal(bad)
+
+
+@pytest.mark.parametrize("levels", [1, pytest.param(2, marks=pytest.mark.slow)])
+def test_a_tampered_certificate_never_escapes_as_a_traceback_from_sim_or_reports(levels):
+    from report_fixture import fixture_certificate
+    from sim_fixture import gains_certificate
+
+    from reports.data import ReportInputError, check_certificate
+    from sim import SimError, prepare
+
+    spec = default_spec()
+    # stand-in bounds (τI − B an M-matrix) keep this quick; the spec section is what sim compares first
+    base = {**gains_certificate(spec, B=[[0.2, 0.0], [0.1, 0.2]], M_inv_upper=[[1.0, 1.0], [1.0, 2.0]]),
+            "spec": spec_to_dict(spec)}
+    prepare(spec, base, refs={})  # the unmutated document is accepted
+    for where, g, doc in _mutations(base, levels):
+        try:
+            prepare(spec, doc, refs={})
+        except SimError as exc:
+            assert "\n" not in str(exc), (where, g)
+    for where, g, doc in _mutations(fixture_certificate(), levels):
+        try:
+            check_certificate(doc)
+        except ReportInputError as exc:
+            assert "\n" not in str(exc), (where, g)
+
+
+@pytest.mark.parametrize("kind", ["/dev/zero", "folder", "fifo", "large", "latin-1"])
+def test_input_files_that_would_block_or_fill_memory_are_refused(tmp_path, kind):
+    from verify.inputs import JSON_MAX_BYTES, SPEC_MAX_BYTES
+
+    path = {"/dev/zero": Path("/dev/zero"), "folder": tmp_path}.get(kind, tmp_path / "input")
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "large":
+        path.write_bytes(b" " * (JSON_MAX_BYTES + 1))
+    elif kind == "latin-1":
+        path.write_bytes(DEFAULT_TOML.replace("M̃", "M").encode("utf-8") + "# é".encode("latin-1"))
+    needle = {"large": "larger than", "latin-1": "not UTF-8 text"}.get(kind, "not a regular file")
+    with pytest.raises(SpecError) as exc:
+        load_spec(path)
+    _refused(exc, str(path), needle if kind != "large" else f"larger than {SPEC_MAX_BYTES}")
+    with pytest.raises(JSONReadError) as exc:
+        read_json(path)
+    _refused(exc, str(path), needle)

@@ -104,7 +104,7 @@ def _too_deep(obj: Any, limit: int) -> bool:
 
 
 def read_json(path: str | Path) -> Any:
-    """Read a JSON input file, refusing what no writer of this project produces.
+    """Read a JSON input file (a regular file of at most 64 MiB), refusing what no writer of this project produces.
 
     Refused with :class:`JSONReadError` (one line): an unreadable file, invalid JSON or UTF-8, ``NaN`` /
     ``Infinity`` and numbers that overflow binary64 (``1e400``), integers of more than 18 digits, and
@@ -125,16 +125,18 @@ def read_json(path: str | Path) -> Any:
             raise JSONReadError(f"{path}: integer {text[:12]}... ({len(text.lstrip('-'))} digits) is too large")
         return int(text)
 
+    from .inputs import JSON_MAX_BYTES, InputFileError, read_text
+
     try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh, parse_float=finite, parse_int=small_int, parse_constant=no_constant)
+        doc = json.loads(read_text(path, JSON_MAX_BYTES), parse_float=finite, parse_int=small_int,
+                         parse_constant=no_constant)
     except JSONReadError:
         raise
-    except OSError as exc:
-        raise JSONReadError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except InputFileError as exc:
+        raise JSONReadError(str(exc)) from None
     except RecursionError:
         raise JSONReadError(f"{path}: not valid JSON: nested too deeply") from None
-    except (ValueError, UnicodeDecodeError) as exc:  # JSONDecodeError, bad UTF-8, int() digit limit
+    except ValueError as exc:  # JSONDecodeError
         raise JSONReadError(f"{path}: not valid JSON: {str(exc).splitlines()[0][:100]}") from None
     if _too_deep(doc, MAX_JSON_DEPTH):
         raise JSONReadError(f"{path}: nested deeper than {MAX_JSON_DEPTH} levels")

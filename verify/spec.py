@@ -433,11 +433,12 @@ def load_spec(path: str | Path | None) -> Spec:
     """Load a spec file, or the built-in default when ``path`` is None."""
     if path is None:
         return default_spec()
-    path = Path(path)
+    from .inputs import SPEC_MAX_BYTES, InputFileError, read_text
+
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SpecError(f"{path}: cannot read: {exc.strerror if isinstance(exc, OSError) else exc}") from None
+        text = read_text(path, SPEC_MAX_BYTES)
+    except InputFileError as exc:
+        raise SpecError(str(exc)) from None
     return parse_spec(text, str(path))
 
 
