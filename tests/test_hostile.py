@@ -483,3 +483,14 @@ def test_input_files_that_would_block_or_fill_memory_are_refused(tmp_path, kind)
     with pytest.raises(JSONReadError) as exc:
         read_json(path)
     _refused(exc, str(path), needle)
+
+
+@pytest.mark.slow
+def test_reports_refuses_a_simulation_of_another_spec_before_the_certificate(tmp_path):
+    from report_fixture import fixture_sim
+
+    fixture_sim(tmp_path / "sim", {"spec_sha256": "0" * 64, "sha256": "1" * 64})
+    out = tmp_path / "out"
+    _one_line(_run("-m", "reports", "--out", str(out), "--sim", str(tmp_path / "sim"), timeout=60), 2,
+              "--sim", "made for another spec")
+    assert not out.exists()
