@@ -31,7 +31,7 @@ from .errors import SimError
 from .metrics import INU_READINGS, run_metrics, torque_floor
 from .trajectories import Reference, reference
 
-__all__ = ["Setup", "Sweep", "prepare", "run_sweep", "simulate_batch", "write_outputs", "NPZ_ARRAYS"]
+__all__ = ["Setup", "Sweep", "prepare", "references", "run_sweep", "simulate_batch", "write_outputs", "NPZ_ARRAYS"]
 
 NPZ_ARRAYS = ("t", "q", "qdot", "r", "rdot", "rddot", "e", "s", "sdot", "u", "K", "ee", "ee_ref")
 
@@ -56,14 +56,21 @@ class Setup:
         return len(self.references) * len(self.controllers) * len(self.spec.simulation.mass_scale)
 
 
-def prepare(spec: Spec, certificate: dict[str, Any] | None) -> Setup:
-    """Validate references and certificate; build the gain law (if ``proposed`` runs) and baseline gains.
+def references(spec: Spec) -> dict[str, Reference]:
+    """Every reference of the spec by name, validated (workspace, elbow singularity): :class:`SimError` if not."""
+    return {t.name: reference(t, spec.arm) for t in spec.trajectory}
+
+
+def prepare(spec: Spec, certificate: dict[str, Any] | None,
+            refs: dict[str, Reference] | None = None) -> Setup:
+    """Validate references (unless ``refs`` from :func:`references` is given) and certificate; build the gain law
+    (if ``proposed`` runs) and baseline gains.
 
     ``proposed`` uses the gains of the formulation that decided the verdict unless the spec names one; when the
     design is not certified and none is named it is not run (``Setup.skipped`` says why) and the baselines run.
     """
     model = ArmModel(spec.arm)
-    refs = {t.name: reference(t, spec.arm) for t in spec.trajectory}
+    refs = references(spec) if refs is None else refs
     gains = None
     controllers = list(spec.simulation.controllers)
     skipped = {}

@@ -1,7 +1,9 @@
+
 """The n-link description in the spec: parsed, canonical, validated field by field, and refused (for now) by the
 2-link engine with one line."""
 
 import dataclasses
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -67,7 +69,9 @@ def test_three_link_description_is_parsed():
     assert arm.lengths == (0.8, 0.6, 0.4) and arm.masses == (4.0, 2.0, 1.0)
     assert arm.links[0] == Link(length=0.8, mass=4.0, com=0.4, inertia=0.2133, viscous=0.5, coulomb=0.1)
     assert arm.links[2].com is None and arm.links[2].r == 0.4  # default: a point mass at the link's end
-    assert unc.q == ((-3.1416, 3.1416), (-1.0, 2.0)) and unc.q2 == (-3.1416, 3.1416)
+    # [-3.1416, 3.1416] is wider than one period: it is the period from -3.1416 (the same set of angles)
+    one = (-3.1416, math.nextafter(math.nextafter(-3.1416 + 2 * math.pi, 4.0), 4.0))
+    assert unc.q == (one, (-1.0, 2.0)) and unc.q2 == one
     assert unc.inertia == (0.2, 0.2, 0.0) and unc.payload == 0.5 and unc.disturbance == (2.0, 1.0, 0.5)
     assert s.controller.lambda_ == (5.0, 5.0, 5.0)
     assert not arm.is_point_mass_pair and paper_class_violation(s) == "arm.link = 3 links"
@@ -129,7 +133,7 @@ BAD = [
     ("q count", _three("q = [[-3.1416, 3.1416], [-1.0, 2.0]]", "q = [[-3.1416, 3.1416]]"), "uncertainty.q"),
     ("q not pairs", _three("q = [[-3.1416, 3.1416], [-1.0, 2.0]]", "q = [1.0, 2.0]"), "uncertainty.q"),
     ("empty q3 range", _three("[-1.0, 2.0]]", "[2.0, 1.0]]"), "uncertainty.q[1]"),
-    ("q beyond 2π", _three("[-1.0, 2.0]]", "[-1.0, 7.0]]"), "uncertainty.q[1]"),
+    ("q beyond 4π", _three("[-1.0, 2.0]]", "[-1.0, 13.0]]"), "uncertainty.q[1][1]"),
     ("q and q2", _three("q = [[", "q2 = [0.0, 1.0]\nq = [["), "uncertainty.q2"),
     ("lambda count", _three("lambda = [5.0, 5.0, 5.0]", "lambda = [5.0, 5.0]"), "controller.lambda"),
     ("eta count", _three("eta = [0.01, 0.01, 0.01]", "eta = [0.01]"), "controller.eta"),
@@ -168,8 +172,9 @@ def test_the_paper_class_predicate_names_the_first_field_outside(field, extra):
     assert paper_class_violation(default_spec()) is None and require_paper_class(default_spec()) == default_spec()
 
 
-@pytest.mark.parametrize("module", ["verify.bounds", "sim", pytest.param("reports", marks=pytest.mark.slow)])
-def test_engines_refuse_a_spec_outside_the_paper_class_with_one_line(tmp_path, module):
+@pytest.mark.parametrize("module", ["sim", pytest.param("reports", marks=pytest.mark.slow)])
+def test_sim_and_reports_refuse_a_spec_outside_the_paper_class_with_one_line(tmp_path, module):
+    """verify.bounds certifies any planar chain; the simulation and the report are still the paper's (issue 10)."""
     spec = tmp_path / "arm3.toml"
     spec.write_text(THREE)
     out = tmp_path / "out"

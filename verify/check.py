@@ -41,7 +41,7 @@ from typing import Any
 
 from flint import arb, ctx
 
-from .certificate import certificate_hash
+from .certificate import JSONReadError, certificate_hash, read_json
 from .exact import (
     check_m_certificate,
     exact_float,
@@ -614,14 +614,6 @@ def check_certificate(doc: Any) -> list[str]:
     return examine(doc)[0]
 
 
-def _load(path: str) -> Any:
-    def no_constant(name: str) -> Any:
-        raise ValueError(f"non-finite number {name}")
-
-    with open(path, encoding="utf-8") as fh:
-        return json.load(fh, parse_constant=no_constant)
-
-
 def rederive(doc: Any) -> list[str]:
     """Recompute the sound bounds of the certificate's spec with :mod:`verify.bounds` (CasADi) and require every
     stored upper bound to be at least the recomputed one: then the stored bounds hold over the whole box, and
@@ -688,15 +680,36 @@ def _answer(status: str, path: str, failures=(), doc=None, line: str = "", check
             "verdict": doc.get("verdict") if isinstance(doc, dict) else None}
 
 
+_HELP = """python -m verify.check CERT.json [--rederive]: re-verify a certificate from its own numbers.
+
+Checks, without CasADi or cvxpy: the schema; the sha256 and spec_sha256 hashes; the box; every stored bound
+against its witness, evaluated rigorously in ball arithmetic (python-flint arb) from an independent closed-form
+model; xi = I - B and tau*I - B of each formulation, their M-matrix certificates and the symmetric-PD test in
+exact rationals; tau; the gains; the verdict; and a refutation grid over the box (no stored upper bound may be
+exceeded). What the stored numbers cannot prove is that each upper bound holds at every point of the box:
+--rederive recomputes the sound bounds (imports CasADi) and requires the stored ones to be at least as large.
+
+--json prints one JSON object (status, failures, checked, not_checked, sha256, verdict, line) instead.
+
+Exit codes: 0 valid, 1 invalid (one line per failure), 2 unreadable or bad arguments (one line on stderr).
+"""
+
+
+def _parser():
+    from .cli import OneLineParser, command_name  # argparse with one-line errors; no CasADi
+
+    parser = OneLineParser(prog=command_name("verify.check", "smc-check"), description=_HELP)
+    parser.add_argument("cert", metavar="CERT.json", help="the certificate to re-verify")
+    parser.add_argument("--rederive", action="store_true",
+                        help="also recompute the sound bounds (CasADi) and require the stored ones to cover them")
+    parser.add_argument("--json", action="store_true", help="print the answer as one JSON object")
+    return parser
+
+
 def main(argv: list[str] | None = None) -> int:
     """CLI: ``python -m verify.check CERT.json [--rederive] [--json]``; exit 0 valid, 1 invalid, 2 unreadable."""
-    argv = sys.argv[1:] if argv is None else argv
-    flags = {a for a in argv if a.startswith("--")}
-    paths = [a for a in argv if not a.startswith("--")]
-    if len(paths) != 1 or flags - {"--rederive", "--json"}:
-        print("usage: python -m verify.check CERT.json [--rederive] [--json]", file=sys.stderr)
-        return 2
-    path, as_json, again = paths[0], "--json" in flags, "--rederive" in flags
+    args = _parser().parse_args(argv)
+    path, as_json, again = args.cert, args.json, args.rederive
 
     def say(answer: dict, code: int) -> int:
         if as_json:
@@ -711,10 +724,10 @@ def main(argv: list[str] | None = None) -> int:
         return code
 
     try:
-        doc = _load(path)
-    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc).splitlines()[0]
-        return say(_answer("unreadable", path, [reason], line=f"unreadable: {path}: {reason}"), 2)
+        doc = read_json(path)
+    except JSONReadError as exc:
+        reason = str(exc)
+        return say(_answer("unreadable", path, [reason], line=f"unreadable: {reason}"), 2)
     counts = None
     try:
         failures, counts = examine(doc)

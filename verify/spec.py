@@ -56,23 +56,62 @@ class SpecError(ValueError):
     """A spec that cannot be used; the message is one line naming the field and its value."""
 
 
-def _doc(text: str, **kw: Any) -> Any:
-    return field(metadata={"doc": text}, **kw)
+@dataclass(frozen=True)
+class Range:
+    """The physically sane range of a number field; the spec refuses a value outside it.
+
+    ``lo``/``hi`` are inclusive unless ``hi_open``; ``text`` overrides how the range is written (e.g. with π).
+    """
+
+    lo: float
+    hi: float
+    unit: str = ""
+    hi_open: bool = False
+    text: str = ""
+
+    def __contains__(self, v: float) -> bool:
+        return self.lo <= v and (v < self.hi if self.hi_open else v <= self.hi)
+
+    def __str__(self) -> str:
+        body = self.text or f"[{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+        return f"{body} {self.unit}".rstrip()
+
+
+def _doc(text: str, sane: Range | None = None, **kw: Any) -> Any:
+    """A field with its doc and, for a number, its sane range (also written into the doc)."""
+    doc = text if sane is None else f"{text} Range: {sane}."
+    return field(metadata={"doc": doc, "range": sane}, **kw)
+
+
+# The sane ranges (README "Input ranges and refusals" lists the same). They are wide enough for any laboratory or
+# industrial arm and narrow enough that every downstream float stays finite and every loop stays bounded.
+LENGTH = Range(1e-3, 1e3, "m")
+GRAVITY = Range(0.0, 100.0, "m/s²")
+MASS = Range(1e-3, 1e4, "kg")
+TWO_PI = 2 * math.pi
+Q2 = Range(-2 * TWO_PI, 2 * TWO_PI, "rad", text="[-4π, 4π]")
+POSITION = Range(-1e3, 1e3, "m")
+GAIN = Range(1e-6, 1e9, "N·m")
+MAX_SAMPLES = 10**6  # output samples per run, tf / dt (the dt doc says 10^6)
+MAX_MASS_CASES = 100
+MAX_TRAJECTORIES = 20
+MAX_NAME = 64
 
 
 @dataclass(frozen=True)
 class Link:
     """One rigid link of the planar chain, base side at its joint, tip side at the next joint (or the tip)."""
 
-    length: float = _doc("L_i: joint-to-joint length in m, in (0, 10].")
-    mass: float = _doc("m_i: nominal mass in kg, in (0, 1000].")
+    length: float = _doc("L_i: joint-to-joint length in m.", LENGTH)
+    mass: float = _doc("m_i: nominal mass in kg.", MASS)
     com: float | None = _doc(
         "r_i: centre of mass from the joint along the link in m, in [0, L_i]; default L_i (a point mass at the "
-        "link's end, as in the paper).", default=None)
-    inertia: float = _doc("I_i: rotational inertia about the centre of mass in kg·m², in [0, m_i·L_i²].",
+        "link's end, as in the paper).", Range(0.0, 1e3, "m"), default=None)
+    inertia: float = _doc("I_i: rotational inertia about the centre of mass in kg·m², at most m_i·L_i².",
+                          Range(0.0, 1e10, "kg·m²"), default=0.0)
+    viscous: float = _doc("b_i: viscous friction of the joint in N·m·s/rad.", Range(0.0, 1e3, "N·m·s/rad"),
                           default=0.0)
-    viscous: float = _doc("b_i: viscous friction of the joint in N·m·s/rad, in [0, 1000].", default=0.0)
-    coulomb: float = _doc("f_i: Coulomb friction of the joint in N·m, in [0, 1000].", default=0.0)
+    coulomb: float = _doc("f_i: Coulomb friction of the joint in N·m.", Range(0.0, 1e3, "N·m"), default=0.0)
 
     def __post_init__(self) -> None:
         # one representation per design: a centre of mass at the link's end is the default, stored as None
@@ -94,7 +133,7 @@ class Link:
 class Payload:
     """A point mass carried at the tip of the last link."""
 
-    mass: float = _doc("m_p: nominal payload mass in kg, in [0, 1000].", default=0.0)
+    mass: float = _doc("m_p: nominal payload mass in kg.", Range(0.0, 1e3, "kg"), default=0.0)
 
 
 @dataclass(frozen=True, init=False)
@@ -107,7 +146,7 @@ class Arm:
     """
 
     links: tuple[Link, ...] = _doc("The links, base to tip (TOML [[arm.link]]; or [arm] lengths and masses).")
-    gravity: float = _doc("g in m/s² along −y of the base frame, in [0, 100]; 0 (default) = horizontal plane.",
+    gravity: float = _doc("g in m/s² along −y of the base frame; 0 (default) = horizontal plane.", GRAVITY,
                           default=0.0)
     payload: Payload = _doc("The payload at the tip (TOML [arm.payload]).", default=Payload())
 
@@ -163,16 +202,17 @@ class Uncertainty:
     accepted for ``q = [[lo, hi]]`` (and :attr:`q2` reads the first range).
     """
 
-    mass: tuple[float, ...] = _doc("c_i: |δm_i| ≤ c_i·m_i per link, each in [0, 1).")
+    mass: tuple[float, ...] = _doc("c_i: |δm_i| ≤ c_i·m_i per link.", Range(0.0, 1.0, hi_open=True))
     q: tuple[tuple[float, float], ...] = _doc(
-        "Ranges [lo, hi] in rad of the relative angles q2..qn (n − 1 pairs, lo < hi, within [-2π, 2π]) that the "
-        "bounds cover; `q2 = [lo, hi]` for n = 2.")
-    inertia: tuple[float, ...] = _doc("|δI_i| ≤ c·I_i per link, each in [0, 1); default 0.", default=())
-    payload: float = _doc("|δm_p| ≤ c·m_p, in [0, 1]; default 0.", default=0.0)
+        "Ranges [lo, hi] in rad of the relative angles q2..qn (n − 1 pairs, lo < hi, hi − lo ≤ 2π: one period is "
+        "every angle) that the bounds cover; `q2 = [lo, hi]` for n = 2.", Q2)
+    inertia: tuple[float, ...] = _doc("|δI_i| ≤ c·I_i per link; default 0.", Range(0.0, 1.0, hi_open=True),
+                                      default=())
+    payload: float = _doc("|δm_p| ≤ c·m_p; default 0.", Range(0.0, 1.0), default=0.0)
     friction: tuple[float, ...] = _doc(
-        "Per joint, |δb_i| ≤ c·b_i and |δf_i| ≤ c·f_i, each in [0, 1]; default 0.", default=())
+        "Per joint, |δb_i| ≤ c·b_i and |δf_i| ≤ c·f_i; default 0.", Range(0.0, 1.0), default=())
     disturbance: tuple[float, ...] = _doc(
-        "Per joint, |d_i(t)| ≤ this in N·m for any disturbance signal, each in [0, 10000]; default 0.", default=())
+        "Per joint, |d_i(t)| ≤ this for any disturbance signal; default 0.", Range(0.0, 1e4, "N·m"), default=())
 
     def __init__(self, mass: tuple[float, ...], q: tuple[tuple[float, float], ...] | None = None,
                  inertia: tuple[float, ...] = (), payload: float = 0.0, friction: tuple[float, ...] = (),
@@ -196,11 +236,14 @@ class Uncertainty:
 class Controller:
     """The component-wise sliding-mode controller (paper eq 15-23, 26)."""
 
-    lambda_: tuple[float, ...] = _doc("λ_i > 0, one per joint: sliding surfaces s = ė + λe (TOML key `lambda`).")
-    eta: tuple[float, ...] = _doc("η_i > 0, one per joint: reaching margins in s_i·ṡ_i ≤ -η_i|s_i|.")
-    tanh_slope: float = _doc("Slope of the smoothed switching law V = -K∘tanh(slope·s), > 0.")
+    lambda_: tuple[float, ...] = _doc("λ_i, one per joint: sliding surfaces s = ė + λe (TOML key `lambda`).",
+                                      Range(1e-3, 1e4, "1/s"))
+    eta: tuple[float, ...] = _doc("η_i, one per joint: reaching margins in s_i·ṡ_i ≤ -η_i|s_i|.",
+                                  Range(1e-9, 1e6, "rad/s²"))
+    tanh_slope: float = _doc("Slope of the smoothed switching law V = -K∘tanh(slope·s).", Range(1.0, 1e6, "s/rad"))
     boundary_layer: float | None = _doc(
-        "δ > 0: reaching is guaranteed only where |s_i| ≥ δ; default 3/tanh_slope.", default=None
+        "δ: reaching is guaranteed only where |s_i| ≥ δ; default 3/tanh_slope.", Range(1e-9, 1e3, "rad/s"),
+        default=None
     )
     formulation: str | None = _doc(
         "Gains the `proposed` controller uses. Default: those of the formulation that decided the verdict (none "
@@ -224,26 +267,30 @@ class Controller:
 class BoundSettings:
     """Tolerances and budget of the worst-case bounds (branch and bound)."""
 
-    rel_tol: float = _doc("Stop when upper ≤ lower·(1 + rel_tol).", default=1e-6)
+    rel_tol: float = _doc("Stop when upper ≤ lower·(1 + rel_tol).", Range(1e-12, 0.5), default=1e-6)
     abs_tol: float = _doc(
-        "For entries with sup ≈ 0: stop when upper - lower ≤ abs_tol × largest entry of the matrix.", default=1e-6
+        "For entries with sup ≈ 0: stop when upper - lower ≤ abs_tol × largest entry of the matrix.",
+        Range(1e-12, 0.5), default=1e-6
     )
-    max_boxes: int = _doc("Budget: boxes processed per bound before the gap reached is reported.", default=20000)
-    starts: int = _doc("IPOPT multi-start: best sample points per objective, besides its best box corner.", default=4)
+    max_boxes: int = _doc("Budget: boxes processed per bound before the gap reached is reported.",
+                          Range(1, 10**7, text="[1, 10^7]"), default=20000)
+    starts: int = _doc("IPOPT multi-start: best sample points per objective, besides its best box corner.",
+                       Range(0, 100), default=4)
 
 
 @dataclass(frozen=True)
 class Trajectory:
     """A reference for the end effector in world coordinates (paper eq 24, 25; Table II)."""
 
-    name: str = _doc("Name of the run, used in file names: letters, digits, '-' and '_'.")
+    name: str = _doc(f"Name of the run, used in file names: letters, digits, '-' and '_', at most {MAX_NAME} "
+                     "characters.")
     kind: str = _doc("circle (eq 24) or figure8 (eq 25).")
-    center: tuple[float, float] = _doc("(x_dc, y_dc) in m.")
-    tf: float = _doc("Duration t_f in s, > 0.")
-    start: tuple[float, float] = _doc("Initial end-effector position (x0, y0) in m; the arm starts at rest.")
-    radius: float | None = _doc("r_d in m (circle only).", default=None)
-    length: float | None = _doc("l_d in m (figure8 only).", default=None)
-    width: float | None = _doc("w_d in m (figure8 only).", default=None)
+    center: tuple[float, float] = _doc("(x_dc, y_dc) in m.", POSITION)
+    tf: float = _doc("Duration t_f in s.", Range(1e-2, 1e4, "s"))
+    start: tuple[float, float] = _doc("Initial end-effector position (x0, y0) in m; the arm starts at rest.", POSITION)
+    radius: float | None = _doc("r_d in m (circle only).", LENGTH, default=None)
+    length: float | None = _doc("l_d in m (figure8 only).", LENGTH, default=None)
+    width: float | None = _doc("w_d in m (figure8 only).", LENGTH, default=None)
     elbow: str = _doc("Inverse-kinematics branch: positive (q2 in (0, π), the default) or negative.",
                       default="positive")
 
@@ -253,18 +300,20 @@ class Simulation:
     """The closed-loop runs (paper Section IV)."""
 
     mass_scale: tuple[float, ...] = _doc(
-        "True masses M_i·(1 + s) for each s listed: the paper's three cases.", default=(0.0, 0.27, -0.27)
+        f"True masses M_i·(1 + s) for each s listed (at most {MAX_MASS_CASES}): the paper's three cases.",
+        Range(-0.99, 10.0), default=(0.0, 0.27, -0.27)
     )
     controllers: tuple[str, ...] = _doc("Controllers to run: proposed, componentwise, vector.",
                                         default=CONTROLLERS)
-    rtol: float = _doc("CVODES relative tolerance.", default=1e-8)
-    atol: float = _doc("CVODES absolute tolerance.", default=1e-8)
-    dt: float = _doc("Output grid step in s.", default=1e-3)
+    rtol: float = _doc("CVODES relative tolerance.", Range(1e-14, 0.1), default=1e-8)
+    atol: float = _doc("CVODES absolute tolerance.", Range(1e-14, 1.0), default=1e-8)
+    dt: float = _doc("Output grid step in s; at most t_f and at least t_f / 10^6 (samples per run).",
+               Range(1e-6, 1e3, "s"), default=1e-3)
     componentwise_gain: tuple[float, float] | None = _doc(
-        "U1, U2 of the relay baseline in N·m; default: sized by its existence condition.", default=None
+        "U1, U2 of the relay baseline in N·m; default: sized by its existence condition.", GAIN, default=None
     )
     vector_gain: float | None = _doc(
-        "U0 of the unit-vector baseline in N·m; default: sized by its existence condition.", default=None
+        "U0 of the unit-vector baseline in N·m; default: sized by its existence condition.", GAIN, default=None
     )
 
 
@@ -340,52 +389,70 @@ _TOML_KEY = {"lambda_": "lambda"}
 
 
 def _fmt(value: Any) -> str:
+    """The value as it reads in the spec, cut short so that the error stays one readable line."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**20:
+        return f"{str(value)[:12]}... ({len(str(abs(value)))}-digit integer)"  # < 4300 digits: tomllib limit
     try:
-        return json.dumps(value, allow_nan=True, ensure_ascii=False)
-    except (TypeError, ValueError):
-        return repr(value)
+        text = json.dumps(value, allow_nan=True, ensure_ascii=False)
+    except (TypeError, ValueError, RecursionError):
+        text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _number(path: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise SpecError(f"{path} = {_fmt(value)}: expected a number")
-    value = float(value)
+def _number(path: str, value: Any, integer: bool = False) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, int if integer else int | float):
+        raise SpecError(f"{path} = {_fmt(value)}: expected {'an integer' if integer else 'a number'}")
+    if integer:
+        return value
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond binary64
+        raise SpecError(f"{path} = {_fmt(value)}: too large a number") from None
     if not math.isfinite(value):
         raise SpecError(f"{path} = {_fmt(value)}: must be finite")
     return value
 
 
-def _convert(path: str, annotation: str, value: Any) -> Any:
-    """Convert a TOML value to the field's declared type (annotations are strings here)."""
+def _in_range(path: str, value: float | int, sane: Range | None) -> float | int:
+    if sane is not None and value not in sane:
+        raise SpecError(f"{path} = {_fmt(value)}: out of range {sane}")
+    return value
+
+
+def _numbers(path: str, value: Any, n: int | None, sane: Range | None) -> tuple[float, ...]:
+    """A list of ``n`` numbers (any positive count when None), each checked with its index in the path."""
+    if not isinstance(value, list) or (len(value) != n if n else not value):
+        want = f"a list of {n} numbers" if n else "a non-empty list of numbers"
+        raise SpecError(f"{path} = {_fmt(value)}: expected {want}")
+    return tuple(_in_range(f"{path}[{i}]", _number(f"{path}[{i}]", v), sane) for i, v in enumerate(value))
+
+
+def _convert(path: str, annotation: str, value: Any, sane: Range | None = None) -> Any:
+    """Convert a TOML value to the field's declared type (annotations are strings here) within its range."""
     optional = annotation.endswith(" | None")
     base = annotation.removesuffix(" | None")
     if value is None and optional:
         return None
-    if base == "float":
-        return _number(path, value)
-    if base == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise SpecError(f"{path} = {_fmt(value)}: expected an integer")
-        return value
+    if base in ("float", "int"):
+        return _in_range(path, _number(path, value, integer=base == "int"), sane)
     if base == "str":
         if not isinstance(value, str):
             raise SpecError(f"{path} = {_fmt(value)}: expected a string")
         return value
     if base == "tuple[float, float]":
-        if not isinstance(value, list) or len(value) != 2:
-            raise SpecError(f"{path} = {_fmt(value)}: expected a list of 2 numbers")
-        return tuple(_number(path, v) for v in value)
+        return _numbers(path, value, 2, sane)
     if base == "tuple[float, ...]":
-        if not isinstance(value, list) or not value:
-            raise SpecError(f"{path} = {_fmt(value)}: expected a non-empty list of numbers")
-        return tuple(_number(path, v) for v in value)
+        return _numbers(path, value, None, sane)
     if base == "tuple[tuple[float, float], ...]":
-        if not isinstance(value, list) or not value or not all(isinstance(r, list) and len(r) == 2 for r in value):
+        if not isinstance(value, list) or not value:
             raise SpecError(f"{path} = {_fmt(value)}: expected a non-empty list of [lo, hi] pairs")
-        return tuple(tuple(_number(path, v) for v in r) for r in value)
+        return tuple(_numbers(f"{path}[{i}]", r, 2, sane) for i, r in enumerate(value))
     if base == "tuple[str, ...]":
-        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+        if not isinstance(value, list) or not value:
             raise SpecError(f"{path} = {_fmt(value)}: expected a non-empty list of strings")
+        for i, v in enumerate(value):
+            if not isinstance(v, str):
+                raise SpecError(f"{path}[{i}] = {_fmt(v)}: expected a string")
         return tuple(value)
     raise AssertionError(f"no converter for {annotation}")  # a programming error, not a user one
 
@@ -403,7 +470,7 @@ def _build(cls: type, path: str, table: Any) -> Any:
             if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
                 raise SpecError(f"{path}.{key}: missing (required: {f.metadata['doc']})")
             continue
-        kwargs[f.name] = _convert(f"{path}.{key}", f.type, table[key])
+        kwargs[f.name] = _convert(f"{path}.{key}", f.type, table[key], f.metadata.get("range"))
     return cls(**kwargs)
 
 
@@ -416,7 +483,7 @@ def _build_arm(table: Any) -> Arm:
             raise SpecError(f"arm.{key} = {_fmt(table[key])}: unknown key")
     extra: dict[str, Any] = {}
     if "gravity" in table:
-        extra["gravity"] = _number("arm.gravity", table["gravity"])
+        extra["gravity"] = _in_range("arm.gravity", _number("arm.gravity", table["gravity"]), GRAVITY)
     if "payload" in table:
         extra["payload"] = _build(Payload, "arm.payload", table["payload"])
     count = f"expected {MIN_LINKS} to {MAX_LINKS}"
@@ -429,27 +496,34 @@ def _build_arm(table: Any) -> Arm:
         if not isinstance(items, list) or not MIN_LINKS <= len(items) <= MAX_LINKS:
             raise SpecError(f"arm.link = {_fmt(items)}: {count} [[arm.link]] tables, base to tip")
         links = tuple(_build(Link, f"arm.link[{i}]", t) for i, t in enumerate(items))
-        for i, k in enumerate(links):  # named here, where the layout is known; the rest in _validate_chain
-            _check(0 < k.length <= 10, f"arm.link[{i}].length", k.length, "must be in (0, 10] m")
-            _check(0 < k.mass <= 1000, f"arm.link[{i}].mass", k.mass, "must be in (0, 1000] kg")
         return Arm(links, **extra)
     values = {}
     for key in ("lengths", "masses"):
         if key not in table:
             raise SpecError(f"arm.{key}: missing (required: {key} of the links, or [[arm.link]] tables)")
-        values[key] = _convert(f"arm.{key}", "tuple[float, ...]", table[key])
+        values[key] = _convert(f"arm.{key}", "tuple[float, ...]", table[key], LENGTH if key == "lengths" else MASS)
         _check(MIN_LINKS <= len(values[key]) <= MAX_LINKS, f"arm.{key}", list(values[key]), f"{count} numbers")
     return Arm(lengths=values["lengths"], masses=values["masses"], **extra)
 
 
+def one_period(lo: float, hi: float) -> tuple[float, float]:
+    """[lo, hi], or [lo, lo + 2π] when the range is wider than one period: the same set of angles (M, N and g are
+    2π-periodic in each angle), and a range that branch and bound can split. The upper end is rounded up two ulps so
+    that the real width is at least 2π (the float 2π is below the real one)."""
+    if hi - lo <= TWO_PI:
+        return lo, hi
+    return lo, min(hi, math.nextafter(math.nextafter(lo + TWO_PI, math.inf), math.inf))
+
+
 def _build_uncertainty(table: Any) -> Uncertainty:
-    """[uncertainty], with ``q2 = [lo, hi]`` accepted for ``q = [[lo, hi]]``."""
+    """[uncertainty], with ``q2 = [lo, hi]`` accepted for ``q = [[lo, hi]]``; ranges wider than 2π are one period."""
     if isinstance(table, dict) and "q2" in table:
         if "q" in table:
             raise SpecError(f"uncertainty.q2 = {_fmt(table['q2'])}: give q2 or q, not both")
-        q2 = _convert("uncertainty.q2", "tuple[float, float]", table["q2"])
+        q2 = _convert("uncertainty.q2", "tuple[float, float]", table["q2"], Q2)
         table = {**{k: v for k, v in table.items() if k != "q2"}, "q": [list(q2)]}
-    return _build(Uncertainty, "uncertainty", table)
+    unc = _build(Uncertainty, "uncertainty", table)
+    return dataclasses.replace(unc, q=tuple(one_period(lo, hi) for lo, hi in unc.q), q2=None)
 
 
 def _check(cond: bool, path: str, value: Any, why: str) -> None:
@@ -472,11 +546,8 @@ def _validate_counts(spec: Spec) -> None:
 
 
 def _validate_chain(spec: Spec) -> None:
-    """Ranges of the n-link description (after the paper's fields, so that their errors name them first)."""
-    arm, unc = spec.arm, spec.uncertainty
-    _check(0 <= arm.gravity <= 100, "arm.gravity", arm.gravity, "must be in [0, 100] m/s²")
-    _check(0 <= arm.payload.mass <= 1000, "arm.payload.mass", arm.payload.mass, "must be in [0, 1000] kg")
-    for i, k in enumerate(arm.links):
+    """Cross-field checks of the n-link description (each number's own range was checked when it was read)."""
+    for i, k in enumerate(spec.arm.links):
         p = f"arm.link[{i}]"
         _check(0 <= k.r <= k.length, f"{p}.com", k.r, f"must be in [0, length = {k.length:g}] m")
         _check(0 <= k.inertia <= k.mass * k.length**2, f"{p}.inertia", k.inertia,
@@ -484,77 +555,60 @@ def _validate_chain(spec: Spec) -> None:
         # M(q) is positive definite for every q iff each link's angular rate shows in its kinetic energy
         _check(k.mass * k.r**2 + k.inertia > 0, f"{p}.com", k.r, "with inertia 0 the centre of mass must be > 0 "
                "(else M(q) is singular)")
-        _check(0 <= k.viscous <= 1000, f"{p}.viscous", k.viscous, "must be in [0, 1000] N·m·s/rad")
-        _check(0 <= k.coulomb <= 1000, f"{p}.coulomb", k.coulomb, "must be in [0, 1000] N·m")
-    for k, (lo, hi) in enumerate(unc.q[1:], start=1):
-        _check(lo < hi, f"uncertainty.q[{k}]", [lo, hi], f"range of q{k + 2} must be non-empty: lo < hi")
-    for k, (lo, hi) in enumerate(unc.q):
-        _check(-2 * math.pi <= lo and hi <= 2 * math.pi, "uncertainty.q2" if k == 0 else f"uncertainty.q[{k}]",
-               [lo, hi], "must lie within [-2π, 2π]")
-    _check(all(0 <= v < 1 for v in unc.inertia), "uncertainty.inertia", list(unc.inertia),
-           "each must be in [0, 1)")
-    _check(0 <= unc.payload <= 1, "uncertainty.payload", unc.payload, "must be in [0, 1]")
-    _check(all(0 <= v <= 1 for v in unc.friction), "uncertainty.friction", list(unc.friction),
-           "each must be in [0, 1]")
-    _check(all(0 <= v <= 1e4 for v in unc.disturbance), "uncertainty.disturbance", list(unc.disturbance),
-           "each must be in [0, 10000] N·m")
 
 
 def _validate(spec: Spec) -> None:
+    """The checks that involve more than one number; each number's own range was checked by :func:`_build`."""
     _validate_counts(spec)
-    arm, unc, ctl, bnd, sim = spec.arm, spec.uncertainty, spec.controller, spec.bounds, spec.simulation
-    _check(all(v > 0 for v in arm.lengths), "arm.lengths", list(arm.lengths), "lengths must be > 0")
-    _check(all(v > 0 for v in arm.masses), "arm.masses", list(arm.masses), "masses must be > 0")
-    _check(all(0 <= v < 1 for v in unc.mass), "uncertainty.mass", list(unc.mass), "each c_i must be in [0, 1)")
-    _check(unc.q2[0] < unc.q2[1], "uncertainty.q2", list(unc.q2), "range must be non-empty: lo < hi")
-    _check(all(v > 0 for v in ctl.lambda_), "controller.lambda", list(ctl.lambda_), "must be > 0")
-    _check(all(v > 0 for v in ctl.eta), "controller.eta", list(ctl.eta), "must be > 0")
-    _check(ctl.tanh_slope > 0, "controller.tanh_slope", ctl.tanh_slope, "must be > 0")
-    if ctl.boundary_layer is not None:
-        _check(ctl.boundary_layer > 0, "controller.boundary_layer", ctl.boundary_layer, "must be > 0")
+    unc, ctl, sim = spec.uncertainty, spec.controller, spec.simulation
+    for k, (lo, hi) in enumerate(unc.q):
+        path = "uncertainty.q2" if k == 0 else f"uncertainty.q[{k}]"
+        _check(lo < hi, path, [lo, hi], f"range of q{k + 2} must be non-empty: lo < hi")
     _check(ctl.formulation is None or ctl.formulation in GAIN_FORMULATIONS, "controller.formulation",
            ctl.formulation, f"must be one of {', '.join(GAIN_FORMULATIONS)} (or absent: the verdict's)")
-    _check(0 < bnd.rel_tol < 1, "bounds.rel_tol", bnd.rel_tol, "must be in (0, 1)")
-    _check(0 < bnd.abs_tol < 1, "bounds.abs_tol", bnd.abs_tol, "must be in (0, 1)")
-    _check(bnd.max_boxes > 0, "bounds.max_boxes", bnd.max_boxes, "must be > 0")
-    _check(bnd.starts >= 0, "bounds.starts", bnd.starts, "must be >= 0")
+    _check(len(spec.trajectory) <= MAX_TRAJECTORIES, "trajectory", len(spec.trajectory),
+           f"at most {MAX_TRAJECTORIES} [[trajectory]] tables")
     names = [t.name for t in spec.trajectory]
     for i, t in enumerate(spec.trajectory):
         p = f"trajectory[{i}]"
-        _check(t.name.replace("-", "").replace("_", "").isalnum(), f"{p}.name", t.name,
-               "use letters, digits, '-' and '_'")
+        _check(0 < len(t.name) <= MAX_NAME and t.name.replace("-", "").replace("_", "").isalnum()
+               and t.name.isascii(), f"{p}.name", t.name,
+               f"use 1 to {MAX_NAME} ASCII letters, digits, '-' and '_'")
         _check(names.count(t.name) == 1, f"{p}.name", t.name, "names must be unique")
         _check(t.kind in ("circle", "figure8"), f"{p}.kind", t.kind, "must be circle or figure8")
-        _check(t.tf > 0, f"{p}.tf", t.tf, "must be > 0")
         _check(t.elbow in ("positive", "negative"), f"{p}.elbow", t.elbow, "must be positive or negative")
         if t.kind == "circle":
-            _check(t.radius is not None and t.radius > 0, f"{p}.radius", t.radius, "a circle needs radius > 0")
+            _check(t.radius is not None, f"{p}.radius", t.radius, "a circle needs radius")
             _check(t.length is None and t.width is None, f"{p}.length", t.length, "not a circle's key")
         else:
-            _check(t.length is not None and t.length > 0, f"{p}.length", t.length, "figure8 needs length > 0")
-            _check(t.width is not None and t.width > 0, f"{p}.width", t.width, "figure8 needs width > 0")
+            _check(t.length is not None, f"{p}.length", t.length, "figure8 needs length")
+            _check(t.width is not None, f"{p}.width", t.width, "figure8 needs width")
             _check(t.radius is None, f"{p}.radius", t.radius, "not a figure8's key")
-    _check(all(-1 < s for s in sim.mass_scale), "simulation.mass_scale", list(sim.mass_scale),
-           "each scale must be > -1 (masses stay positive)")
-    for c in sim.controllers:
-        _check(c in CONTROLLERS, "simulation.controllers", list(sim.controllers),
-               f"unknown controller {c!r}; known: {', '.join(CONTROLLERS)}")
-    _check(sim.rtol > 0 and sim.atol > 0, "simulation.rtol", [sim.rtol, sim.atol], "tolerances must be > 0")
-    _check(sim.dt > 0, "simulation.dt", sim.dt, "must be > 0")
-    if sim.componentwise_gain is not None:
-        _check(all(v > 0 for v in sim.componentwise_gain), "simulation.componentwise_gain",
-               list(sim.componentwise_gain), "must be > 0")
-    if sim.vector_gain is not None:
-        _check(sim.vector_gain > 0, "simulation.vector_gain", sim.vector_gain, "must be > 0")
+        _check(sim.dt <= t.tf, "simulation.dt", sim.dt, f"longer than {p}.tf = {t.tf:g}")
+        _check(t.tf / sim.dt <= MAX_SAMPLES, "simulation.dt", sim.dt,
+               f"{p}.tf / dt = {t.tf / sim.dt:.3g} output samples, more than {MAX_SAMPLES:.0e}")
+    _check(len(sim.mass_scale) <= MAX_MASS_CASES, "simulation.mass_scale", len(sim.mass_scale),
+           f"at most {MAX_MASS_CASES} mass cases")
+    for i, c in enumerate(sim.controllers):
+        _check(c in CONTROLLERS, f"simulation.controllers[{i}]", c,
+               f"unknown controller; known: {', '.join(CONTROLLERS)}")
+        _check(sim.controllers.count(c) == 1, f"simulation.controllers[{i}]", c, "listed twice")
     _validate_chain(spec)
 
 
 def parse_spec(text: str, source: str = "spec") -> Spec:
     """Parse and validate TOML text; raise :class:`SpecError` on any problem."""
+    if text.startswith("\ufeff"):
+        raise SpecError(f"{source}: starts with a UTF-8 byte-order mark (BOM), which TOML does not allow: "
+                        "save the file as UTF-8 without BOM")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"{source}: not valid TOML: {str(exc).splitlines()[0]}") from None
+    except RecursionError:  # tomllib parses nested arrays recursively
+        raise SpecError(f"{source}: not valid TOML: arrays nested too deeply") from None
+    except ValueError as exc:  # tomllib lets int() refuse an integer of more than 4300 digits
+        raise SpecError(f"{source}: not valid TOML: {str(exc).splitlines()[0][:80]}") from None
     return spec_from_dict(data)
 
 
@@ -568,7 +622,10 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
             return [drop_none(v) for v in obj]
         return obj
 
-    data = drop_none(data)
+    try:
+        data = drop_none(data)
+    except RecursionError:
+        raise SpecError("spec: nested too deeply") from None
     if not isinstance(data, dict):
         raise SpecError(f"spec = {_fmt(data)}: expected a table")
     known = {_TOML_KEY.get(f.name, f.name): f for f in dataclasses.fields(Spec)}
@@ -598,11 +655,12 @@ def load_spec(path: str | Path | None) -> Spec:
     """Load a spec file, or the built-in default when ``path`` is None."""
     if path is None:
         return default_spec()
-    path = Path(path)
+    from .inputs import SPEC_MAX_BYTES, InputFileError, read_text
+
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SpecError(f"{path}: cannot read: {exc.strerror if isinstance(exc, OSError) else exc}") from None
+        text = read_text(path, SPEC_MAX_BYTES)
+    except InputFileError as exc:
+        raise SpecError(str(exc)) from None
     return parse_spec(text, str(path))
 
 

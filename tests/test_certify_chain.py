@@ -1,0 +1,99 @@
+"""verify.pipeline.certify_chain: the certificate of a planar chain, checked against Pinocchio and exact algebra."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+from test_chain_pinocchio import crba, pinocchio_model
+
+from verify import margin
+from verify.exact import check_m_certificate, exact_float, exact_inverse, shifted_identity_minus
+from verify.gains import gain_law
+from verify.pipeline import certify, certify_chain
+from verify.spec import SpecError, load_spec
+
+SPEC_PATH = "examples/nlink/arm2_vertical.toml"
+
+
+def _small(spec, boxes=1500):
+    return dataclasses.replace(spec, bounds=dataclasses.replace(spec.bounds, max_boxes=boxes))
+
+
+@functools.cache
+def _doc():
+    return certify_chain(_small(load_spec(SPEC_PATH)), with_max_uncertainty=False)
+
+
+def _quantities(arm, q_rel, pi_o, pi):
+    q = np.concatenate([[0.3], q_rel])  # M does not depend on q1
+    Mo = crba(*pinocchio_model(arm, pi_o), q)
+    M = crba(*pinocchio_model(arm, pi), q)
+    dG = np.linalg.inv(M) - np.linalg.inv(Mo)
+    return {"M_inv": np.abs(np.linalg.inv(M)), "delta_G": np.abs(dG), "delta_G_M_o": np.abs(dG @ Mo),
+            "abs_delta_G_abs_M_o": np.abs(dG) @ np.abs(Mo)}
+
+
+def test_chain_certificate_bounds_hold_at_random_points_by_pinocchio():
+    spec, doc = load_spec(SPEC_PATH), _doc()
+    assert doc["model"] == "chain" and doc["verdict"] == "certified"
+    names = doc["box"]["parameters"]["names"]
+    full = {"m1": 0, "m2": 1, "I1": 2, "I2": 3, "m_payload": 4}
+    arm = spec.arm
+    pi_o = np.array([*arm.masses, *(k.inertia for k in arm.links), arm.payload.mass])
+    radius = np.zeros(5)
+    radius[[full[n] for n in names]] = doc["box"]["parameters"]["radius"]
+    q_box = np.array(doc["box"]["q"])
+    rng = np.random.default_rng(5)
+    for trial in range(300):
+        q_rel = rng.uniform(q_box[:, 0], q_box[:, 1])
+        u = rng.choice([-1.0, 1.0], 5) if trial % 2 else rng.uniform(-1, 1, 5)
+        values = _quantities(arm, q_rel, pi_o, pi_o + u * radius)
+        for name, v in values.items():
+            assert np.all(v <= np.array(doc["bounds"][name]["upper"]) * (1 + 1e-12)), (name, q_rel, u)
+    # the lower bounds are attained: Pinocchio at each witness reaches them (to float rounding)
+    for name in values:
+        b = doc["bounds"][name]
+        for i in range(2):
+            for j in range(2):
+                w = np.array(b["witness"][i][j])
+                pi = pi_o.copy()
+                pi[[full[n] for n in names]] += w[len(q_box):]
+                got = _quantities(arm, w[:len(q_box)], pi_o, pi)[name][i, j]
+                assert got == pytest.approx(b["lower"][i][j], rel=1e-9, abs=1e-12)
+
+
+def test_chain_certificate_algebra_is_exact():
+    doc = _doc()
+    tau = doc["gains"]["tau"]
+    for f, e in doc["xi"].items():
+        name = {"product": "delta_G_M_o", "separated": "abs_delta_G_abs_M_o"}[f]
+        assert e["B"] == doc["bounds"][name]["upper"]
+        assert e["tau"]["matrix"] == exact_float(shifted_identity_minus(e["B"], tau))
+        if e["tau"]["m_matrix"]["holds"]:
+            assert check_m_certificate(shifted_identity_minus(e["B"], tau), e["tau"]["m_matrix"]["x"])[0]
+            inv = doc["gains"]["formulations"][f]["inverse"]
+            assert inv == exact_float(exact_inverse(shifted_identity_minus(e["B"], tau)))
+    assert doc["gains"]["decided_by"] == "product" and "paper" not in doc["xi"]
+    # the gain law of the chain certificate is n×n and accounts for the whole mismatch
+    law = gain_law(load_spec(SPEC_PATH), doc)
+    K, phi = law.evaluate(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
+    d = np.array(load_spec(SPEC_PATH).uncertainty.disturbance)
+    assert np.all(phi[0] >= np.array(doc["gains"]["M_inv_upper"]) @ d)  # at rest the disturbance alone remains
+
+
+def test_chain_dispatch_and_the_paper_formulations_are_refused():
+    spec = load_spec(SPEC_PATH)
+    with pytest.raises(SpecError, match="controller.formulation = 'paper'"):
+        certify(dataclasses.replace(spec, controller=dataclasses.replace(spec.controller, formulation="paper")))
+
+
+@pytest.mark.slow
+def test_margin_brackets_certified_and_not():
+    spec = _small(load_spec(SPEC_PATH), 800)
+    m = margin.scaling_margin(spec, "product", tol=0.25)
+    assert m["margin"] >= 1.0  # the design itself is certified
+    assert margin.probe(spec, "product", m["margin"]) == "certified"
+    assert m["above_status"] in ("refuted", "undecided", "limit") and m["above"] - m["margin"] <= 0.25
