@@ -6,6 +6,11 @@ between grid points), and the reachability condition s_i ṡ_i ≤ -η_i |s_i| a
 |s_i| ≥ δ, with ṡ evaluated exactly from the plant at that point. These grid checks are a simulation's
 evidence, not a proof between grid points.
 
+Chattering, also read off the grid: the total variation Σ_k |u_i(t_{k+1}) - u_i(t_k)| per joint, and the share
+of ∫‖u‖² dt above ``simulation.chattering_cutoff`` (discrete Fourier transform of the grid samples; by Parseval
+the shares of all frequencies sum to 1). The reachability margin of a run is the largest s_i ṡ_i + η_i |s_i| over
+the grid points outside the boundary layer (-inf if there are none): > 0 is a violation.
+
 The torque floor of a reference is INU of the exact inverse dynamics M(r) r̈ + N(r, ṙ) with nominal masses
 (adaptive composite Gauss-Legendre): what a perfect tracker would spend, the yardstick for every controller's
 INU.
@@ -25,7 +30,8 @@ from .errors import SimError
 from .trajectories import Reference
 
 __all__ = ["reach_times", "reachability", "peak_torque", "torque_floor", "in_certified_box", "mass_tag",
-           "run_name", "run_metrics", "KEEP_VIOLATIONS"]
+           "run_name", "run_metrics", "KEEP_VIOLATIONS", "total_variation", "high_frequency_share",
+           "reachability_margin"]
 
 KEEP_VIOLATIONS = 10
 """Violating samples listed individually; all of them are counted and grouped into intervals."""
@@ -81,6 +87,33 @@ def reachability(t: np.ndarray, s: np.ndarray, sdot: np.ndarray, eta, delta: flo
             "intervals": intervals}
 
 
+def reachability_margin(s: np.ndarray, sdot: np.ndarray, eta, delta: float) -> float:
+    """max of s_i ṡ_i + η_i |s_i| over the grid points with |s_i| ≥ δ (the margin of :func:`reachability`)."""
+    margin = s * sdot + np.asarray(eta, dtype=float)[None, :] * np.abs(s)
+    outside = np.abs(s) >= delta
+    return float(margin[outside].max()) if outside.any() else float("-inf")
+
+
+def total_variation(u: np.ndarray) -> list[float]:
+    """Σ_k |u_i(t_{k+1}) - u_i(t_k)| per joint on the output grid."""
+    return [float(v) for v in np.abs(np.diff(u, axis=0)).sum(axis=0)]
+
+
+def high_frequency_share(t: np.ndarray, u: np.ndarray, cutoff: float) -> float:
+    """Share of Σ_i ∫ u_i² dt carried by frequencies above ``cutoff`` Hz (uniform grid ``t``; 0 if u ≡ 0)."""
+    n = t.size
+    U = np.fft.rfft(u, axis=0)
+    f = np.fft.rfftfreq(n, d=(t[-1] - t[0]) / (n - 1))
+    # one-sided spectrum: interior bins stand for ±f (twice the power), DC and Nyquist for themselves
+    w = np.full(f.size, 2.0)
+    w[0] = 1.0
+    if n % 2 == 0:
+        w[-1] = 1.0
+    power = w * (np.abs(U) ** 2).sum(axis=1)
+    total = float(power.sum())
+    return float(power[f > cutoff].sum() / total) if total > 0 else 0.0
+
+
 def peak_torque(u: np.ndarray) -> list[float]:
     """max_t |u_i(t)| on the output grid."""
     return [float(v) for v in np.abs(u).max(axis=0)]
@@ -131,6 +164,11 @@ def run_name(controller: str, trajectory: str, mass_scale: float) -> str:
     return f"{controller}-{trajectory}-{mass_tag(mass_scale)}"
 
 
+def _finite(value: float) -> float | None:
+    """JSON has no infinities: None stands for 'no point outside the layer'."""
+    return value if np.isfinite(value) else None
+
+
 def run_metrics(spec: Spec, result: RunResult, mass_scale: float) -> dict[str, Any]:
     """The metrics.json entry of one run (layout in CONTRACTS.md, plus the grouped violation intervals)."""
     a = result.arrays
@@ -148,6 +186,9 @@ def run_metrics(spec: Spec, result: RunResult, mass_scale: float) -> dict[str, A
         "INE": result.INE,
         "INU": result.INU,
         "peak_torque": peak_torque(a["u"]),
+        "total_variation": total_variation(a["u"]),
+        "chattering": high_frequency_share(a["t"], a["u"], spec.simulation.chattering_cutoff),
+        "reachability_margin": _finite(reachability_margin(a["s"], a["sdot"], ctl.eta, ctl.delta)),
         "reach_time": reach_times(a["t"], a["s"], ctl.delta),
         "reachability_violations": reach["count"],
         "reachability_checked": reach["checked"],

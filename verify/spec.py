@@ -36,10 +36,12 @@ __all__ = [
     "spec_sha256",
     "FORMULATIONS",
     "CONTROLLERS",
+    "DISTURBANCES",
 ]
 
 FORMULATIONS = ("paper", "separated", "product")
 CONTROLLERS = ("proposed", "componentwise", "vector")
+DISTURBANCES = ("none", "constant", "step", "sine", "random")
 
 
 class SpecError(ValueError):
@@ -136,6 +138,34 @@ class Simulation:
     )
     vector_gain: float | None = _doc(
         "U0 of the unit-vector baseline in N·m; default: sized by its existence condition.", default=None
+    )
+    disturbance: str = _doc(
+        "Torque disturbance d(t) added to u in the plant: none, constant, step, sine or random (band-limited: "
+        "a multisine of 8 tones up to disturbance_frequency with seeded random phases; |d_i| ≤ amplitude_i).",
+        default="none",
+    )
+    disturbance_amplitude: tuple[float, float] = _doc(
+        "Peak |d_i| per joint in N·m, ≥ 0; within uncertainty.disturbance for the certified claims.",
+        default=(0.0, 0.0),
+    )
+    disturbance_frequency: float = _doc("Sine frequency / random band edge in Hz, > 0.", default=1.0)
+    disturbance_start: float = _doc("Time of the step in s, ≥ 0 (step only).", default=0.0)
+    disturbance_seed: int = _doc("Seed of the random disturbance's phases, ≥ 0.", default=0)
+    noise_q: tuple[float, float] = _doc(
+        "Standard deviation of the measurement noise on q_i in rad, ≥ 0 (white Gaussian samples on the output "
+        "grid, linearly interpolated between them; the controller sees q + noise).", default=(0.0, 0.0)
+    )
+    noise_qdot: tuple[float, float] = _doc(
+        "Standard deviation of the measurement noise on q̇_i in rad/s, ≥ 0 (as noise_q).", default=(0.0, 0.0)
+    )
+    noise_seed: int = _doc("Seed of the measurement noise, ≥ 0.", default=0)
+    chattering_cutoff: float = _doc(
+        "Chattering metric: share of ∫‖u‖² above this frequency in Hz, > 0 and below the grid's Nyquist "
+        "frequency 1/(2 dt).", default=10.0
+    )
+    initial_offset: tuple[float, float] = _doc(
+        "Campaigns draw q(0) = q_ref(0) + o with |o_i| ≤ initial_offset_i in rad, ≥ 0 (the sweep uses o = 0).",
+        default=(0.0, 0.0),
     )
 
 
@@ -317,6 +347,18 @@ def _validate(spec: Spec) -> None:
                list(sim.componentwise_gain), "must be > 0")
     if sim.vector_gain is not None:
         _check(sim.vector_gain > 0, "simulation.vector_gain", sim.vector_gain, "must be > 0")
+    _check(sim.disturbance in DISTURBANCES, "simulation.disturbance", sim.disturbance,
+           f"must be one of {', '.join(DISTURBANCES)}")
+    for key in ("disturbance_amplitude", "noise_q", "noise_qdot", "initial_offset"):
+        value = getattr(sim, key)
+        _check(all(v >= 0 for v in value), f"simulation.{key}", list(value), "must be >= 0")
+    _check(sim.disturbance_frequency > 0, "simulation.disturbance_frequency", sim.disturbance_frequency,
+           "must be > 0")
+    _check(sim.disturbance_start >= 0, "simulation.disturbance_start", sim.disturbance_start, "must be >= 0")
+    for key in ("disturbance_seed", "noise_seed"):
+        _check(getattr(sim, key) >= 0, f"simulation.{key}", getattr(sim, key), "must be >= 0")
+    _check(0 < sim.chattering_cutoff < 0.5 / sim.dt, "simulation.chattering_cutoff", sim.chattering_cutoff,
+           f"must be in (0, 1/(2 dt) = {0.5 / sim.dt:g}) Hz")
 
 
 def parse_spec(text: str, source: str = "spec") -> Spec:
