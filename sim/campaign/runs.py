@@ -1,0 +1,202 @@
+"""The space a campaign explores, the points each method picks, and one batch of runs on a worker.
+
+The space is a box with one dimension per uncertain setting of width > 0:
+
+``mass_scale_i``   relative mass perturbation δm_i/M̃_i ∈ [-c_i, c_i] (``uncertainty.mass``);
+``disturbance_i``  disturbance amplitude a_i ∈ [-A_i, A_i] (``simulation.disturbance_amplitude``; only when
+                   ``simulation.disturbance`` is not none);
+``noise_level``    ∈ [0, 1], scaling the standard deviations ``simulation.noise_q`` / ``noise_qdot``;
+``offset_i``       initial joint offset o_i ∈ [-O_i, O_i] (``simulation.initial_offset``).
+
+A setting of width 0 stays at its nominal value 0. Besides the point, a run has the seeds of its disturbance
+phases and noise samples: ``montecarlo`` draws them per run; ``vertices`` and ``falsify`` use the spec's seeds
+(common random numbers: the objective is then a function of the point alone, which is what an optimiser needs).
+
+Run i's point depends only on (seed, i): Monte Carlo draws it from ``numpy.random.default_rng([seed, i])``;
+vertex i is the corner whose j-th coordinate is hi when bit j of i is set.
+
+The certified claims (reachability outside the boundary layer, :mod:`verify.xi`) cover a run when its masses are in
+the box, |a_i| ≤ ``uncertainty.disturbance`` (0 while the spec has no such field), there is no measurement noise
+(the certificate assumes the controller sees the state) and q2 stays in ``uncertainty.q2``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from verify.spec import Spec, spec_from_dict
+
+from ..closedloop import ClosedLoop
+from ..controllers import control_law
+from ..disturbance import noise_samples
+from ..errors import SimError
+from ..metrics import run_metrics
+from ..sweep import prepare
+
+__all__ = ["Dimension", "dimensions", "POINT_KEYS", "OBJECTIVES", "montecarlo_point", "vertex_point",
+           "unit_point", "disturbance_bound", "context", "build_loop", "run_batch", "simulate_point",
+           "objective_value"]
+
+POINT_KEYS = ("mass_scale_1", "mass_scale_2", "disturbance_1", "disturbance_2", "noise_level", "offset_1",
+              "offset_2")
+SEED_KEYS = ("disturbance_seed", "noise_seed")
+OBJECTIVES = {"INE": "INE", "INU": "INU", "peak": "peak", "chattering": "chattering",
+              "reachability": "reachability"}
+"""Objective name -> column of runs.parquet (peak = max_i peak |u_i|; chattering = share of ∫‖u‖² above the
+cutoff; reachability = max s_i ṡ_i + η_i |s_i| outside the boundary layer)."""
+
+
+@dataclass(frozen=True)
+class Dimension:
+    """One dimension of the box: a key of :data:`POINT_KEYS` and its range."""
+
+    name: str
+    lo: float
+    hi: float
+
+
+def dimensions(spec: Spec) -> list[Dimension]:
+    """The box of ``spec`` (see the module docstring); dimensions of width 0 are left out."""
+    sim = spec.simulation
+    dims = [Dimension(f"mass_scale_{i + 1}", -c, c) for i, c in enumerate(spec.uncertainty.mass)]
+    if sim.disturbance != "none":
+        dims += [Dimension(f"disturbance_{i + 1}", -a, a) for i, a in enumerate(sim.disturbance_amplitude)]
+    if any(v > 0 for v in (*sim.noise_q, *sim.noise_qdot)):
+        dims.append(Dimension("noise_level", 0.0, 1.0))
+    dims += [Dimension(f"offset_{i + 1}", -o, o) for i, o in enumerate(sim.initial_offset)]
+    return [d for d in dims if d.hi > d.lo]
+
+
+def _point(spec: Spec, dims: list[Dimension], unit: np.ndarray, seeds: tuple[int, int]) -> dict[str, float]:
+    point: dict[str, Any] = dict.fromkeys(POINT_KEYS, 0.0)
+    for d, u in zip(dims, unit, strict=True):
+        point[d.name] = float(d.lo + float(u) * (d.hi - d.lo))
+    point["disturbance_seed"], point["noise_seed"] = int(seeds[0]), int(seeds[1])
+    return point
+
+
+def montecarlo_point(spec: Spec, dims: list[Dimension], seed: int, i: int) -> dict[str, float]:
+    """Run i of a Monte Carlo campaign: uniform over the box, its own disturbance and noise seeds."""
+    rng = np.random.default_rng([int(seed), int(i)])
+    unit = rng.random(len(dims))
+    return _point(spec, dims, unit, tuple(int(v) for v in rng.integers(0, 2**31, size=2)))
+
+
+def vertex_point(spec: Spec, dims: list[Dimension], i: int) -> dict[str, float]:
+    """Vertex i of the box (bit j of i set: dimension j at hi)."""
+    unit = np.array([(i >> j) & 1 for j in range(len(dims))], dtype=float)
+    return unit_point(spec, dims, unit)
+
+
+def unit_point(spec: Spec, dims: list[Dimension], unit) -> dict[str, float]:
+    """The point at ``unit`` ∈ [0, 1]^d of the box, with the spec's seeds (vertices, falsification)."""
+    sim = spec.simulation
+    return _point(spec, dims, np.clip(np.asarray(unit, dtype=float), 0.0, 1.0),
+                  (sim.disturbance_seed, sim.noise_seed))
+
+
+def disturbance_bound(spec: Spec) -> np.ndarray:
+    """|d_i| the certificate covers: ``uncertainty.disturbance`` when the spec has that field, else 0."""
+    value = getattr(spec.uncertainty, "disturbance", None)
+    return np.zeros(2) if value is None else np.broadcast_to(np.asarray(value, dtype=float), (2,)).copy()
+
+
+def objective_value(row: dict[str, Any], objective: str) -> float:
+    value = row.get(OBJECTIVES[objective])
+    return float("nan") if value is None else float(value)
+
+
+def context(spec_dict: dict[str, Any], certificate: dict[str, Any] | None, controller: str,
+            trajectory: str) -> dict[str, Any]:
+    """What a worker needs to build the closed loop, with the key its cache uses."""
+    body = {"spec": spec_dict, "certificate": certificate, "controller": controller, "trajectory": trajectory}
+    key = hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()
+    return {**body, "key": key}
+
+
+_LOOPS: dict[str, tuple[Spec, ClosedLoop]] = {}
+"""Per-process cache: the closed loop is built once per worker and reused by every batch."""
+
+
+def build_loop(ctx: dict[str, Any]) -> tuple[Spec, ClosedLoop]:
+    key = ctx["key"]
+    if key not in _LOOPS:
+        spec = spec_from_dict(ctx["spec"])
+        # only the campaign's controller: no baseline gains to size for `proposed`, no certificate for a baseline
+        spec = dataclasses.replace(spec, simulation=dataclasses.replace(spec.simulation,
+                                                                        controllers=(ctx["controller"],)))
+        setup = prepare(spec, ctx["certificate"])
+        ref = setup.references[ctx["trajectory"]]
+        law = control_law(ctx["controller"], spec, setup.model, ref, setup.gains,
+                          setup.baselines.get(ctx["trajectory"]))
+        _LOOPS[key] = (spec, ClosedLoop(spec, setup.model, ref, law))
+    return _LOOPS[key]
+
+
+def simulate_point(ctx: dict[str, Any], point: dict[str, Any]):
+    """The full run (:class:`sim.closedloop.RunResult`) at ``point``; used for the worst run's trajectory."""
+    spec, loop = build_loop(ctx)
+    sim = spec.simulation
+    masses = np.asarray(spec.arm.masses) * (1.0 + np.array([point["mass_scale_1"], point["mass_scale_2"]]))
+    noise = None
+    if loop.noisy:
+        noise = noise_samples(sim, loop.tgrid.size, seed=int(point["noise_seed"]), level=point["noise_level"])
+    return spec, loop, loop.simulate(masses, amplitude=[point["disturbance_1"], point["disturbance_2"]],
+                                     disturbance_seed=int(point["disturbance_seed"]), noise=noise,
+                                     offset=[point["offset_1"], point["offset_2"]])
+
+
+_METRIC_NAN = {"INE": np.nan, "INU": np.nan, "peak_u_1": np.nan, "peak_u_2": np.nan, "peak": np.nan,
+               "tv_u_1": np.nan, "tv_u_2": np.nan, "chattering": np.nan, "reachability": np.nan,
+               "reach_time_1": np.nan, "reach_time_2": np.nan, "reachability_violations": -1,
+               "q2_in_box": False, "nsteps": -1}
+
+
+def _row(ctx: dict[str, Any], point: dict[str, Any]) -> dict[str, Any]:
+    """One run as a row of runs.parquet: the point, the settings, the metrics (NaN and ``error`` on failure)."""
+    spec, loop = build_loop(ctx)
+    sim = spec.simulation
+    row: dict[str, Any] = {**point, "controller": ctx["controller"], "trajectory": ctx["trajectory"],
+                           "disturbance": sim.disturbance, "disturbance_frequency": sim.disturbance_frequency,
+                           "disturbance_start": sim.disturbance_start,
+                           "noise_q_1": point["noise_level"] * sim.noise_q[0],
+                           "noise_q_2": point["noise_level"] * sim.noise_q[1],
+                           "noise_qdot_1": point["noise_level"] * sim.noise_qdot[0],
+                           "noise_qdot_2": point["noise_level"] * sim.noise_qdot[1],
+                           "mass_1": spec.arm.masses[0] * (1.0 + point["mass_scale_1"]),
+                           "mass_2": spec.arm.masses[1] * (1.0 + point["mass_scale_2"]), "error": ""}
+    start = time.perf_counter()
+    try:
+        _, _, result = simulate_point(ctx, point)
+    except SimError as exc:
+        row.update(_METRIC_NAN, error=str(exc), in_certified_box=False, seconds=time.perf_counter() - start)
+        return row
+    m = run_metrics(spec, result, point["mass_scale_1"])
+    reach = m["reachability_margin"]
+    row.update({"INE": m["INE"], "INU": m["INU"], "peak_u_1": m["peak_torque"][0], "peak_u_2": m["peak_torque"][1],
+                "peak": max(m["peak_torque"]), "tv_u_1": m["total_variation"][0], "tv_u_2": m["total_variation"][1],
+                "chattering": m["chattering"], "reachability": float("-inf") if reach is None else reach,
+                "reach_time_1": np.nan if m["reach_time"][0] is None else m["reach_time"][0],
+                "reach_time_2": np.nan if m["reach_time"][1] is None else m["reach_time"][1],
+                "reachability_violations": m["reachability_violations"], "q2_in_box": m["q2_in_box"],
+                "nsteps": result.stats.get("nsteps", -1)})
+    scales = np.array([point["mass_scale_1"], point["mass_scale_2"]])
+    amplitude = np.abs([point["disturbance_1"], point["disturbance_2"]]) if sim.disturbance != "none" else 0.0
+    row["in_certified_box"] = bool(np.all(np.abs(scales) <= np.asarray(spec.uncertainty.mass))
+                                   and np.all(amplitude <= disturbance_bound(spec))
+                                   and point["noise_level"] * max(*sim.noise_q, *sim.noise_qdot) == 0.0
+                                   and m["q2_in_box"])
+    row["seconds"] = time.perf_counter() - start
+    return row
+
+
+def run_batch(ctx: dict[str, Any], runs: list[int], points: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Simulate a batch of runs (the unit of work shipped to a Dask worker); one row per run."""
+    return [{"run": int(i), **_row(ctx, p)} for i, p in zip(runs, points, strict=True)]
