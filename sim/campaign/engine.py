@@ -71,8 +71,9 @@ class DaskEngine:
         if self.address is None:
             n = self.requested or os.cpu_count() or 1
             # one thread per worker: CasADi's CVODES calls hold the GIL, threads would only take turns
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        dashboard_address=None)
+            # loopback only; the dashboard on a free port (none is needed, but the scheduler serves one)
+            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                        dashboard_address="127.0.0.1:0")
             self.client = Client(self.cluster)
         else:
             try:
