@@ -41,7 +41,7 @@ from ..metrics import run_metrics
 from ..sweep import prepare
 
 __all__ = ["Dimension", "dimensions", "POINT_KEYS", "OBJECTIVES", "montecarlo_point", "vertex_point",
-           "unit_point", "disturbance_bound", "context", "build_loop", "run_batch", "simulate_point",
+           "unit_point", "disturbance_bound", "context", "build_loop", "warm", "run_batch", "simulate_point",
            "objective_value"]
 
 POINT_KEYS = ("mass_scale_1", "mass_scale_2", "disturbance_1", "disturbance_2", "noise_level", "offset_1",
@@ -138,6 +138,11 @@ def build_loop(ctx: dict[str, Any]) -> tuple[Spec, ClosedLoop]:
                           setup.baselines.get(ctx["trajectory"]))
         _LOOPS[key] = (spec, ClosedLoop(spec, setup.model, ref, law))
     return _LOOPS[key]
+
+
+def warm(ctx: dict[str, Any]) -> str:
+    """Build (and cache) the closed loop in this process; its name (for ``client.run`` on every worker)."""
+    return build_loop(ctx)[1].name
 
 
 def simulate_point(ctx: dict[str, Any], point: dict[str, Any]):

@@ -1,0 +1,115 @@
+"""Benchmark of the robustness campaigns (run by hand: ``python bench/campaign.py [--cert CERT.json]``).
+
+The paper's design (default spec, ``proposed`` on the circle, the spec's formulation), on an embedded
+``LocalCluster`` with ``--workers`` workers (default 2, this machine's cores):
+
+1. ``--mc`` Monte Carlo runs (default 10 000) over the certified mass box (target: < 2 min on 2 cores);
+2. Dask overhead: the same ``--overhead`` runs (default 2 000) through ``run_campaign`` on Dask (store included)
+   against a ``multiprocessing`` pool of as many processes running the same batches with nothing else (target:
+   Dask ≤ 10 % slower); both warmed up (closed loop built in every process) before the clock starts;
+3. falsification of INE within ``--falsify`` runs (default 200) against the worst of the box's vertices and of the
+   2 000 Monte Carlo runs of step 2.
+
+Every campaign writes into a fresh folder under ``--out`` (default: a temporary folder); nothing is reused.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from sim.campaign import Campaign, run_campaign  # noqa: E402
+from sim.campaign.engine import DaskEngine, batches_of  # noqa: E402
+from sim.campaign.runs import context, montecarlo_point, run_batch, warm  # noqa: E402
+from verify.spec import default_spec, spec_to_dict  # noqa: E402
+
+
+def _campaign(spec, cert, out, method, runs, objective="INE"):
+    c = Campaign(spec, cert, Path(out), method, runs, objective, 0, "proposed", None, None)
+    c.check()
+    return c
+
+
+def _timed(c, engine):
+    t0 = time.perf_counter()
+    s = run_campaign(c, engine)
+    return time.perf_counter() - t0, s
+
+
+def _pool_batch(args):
+    return run_batch(*args)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cert", default=None)
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--mc", type=int, default=10000)
+    ap.add_argument("--overhead", type=int, default=2000)
+    ap.add_argument("--falsify", type=int, default=200)
+    args = ap.parse_args()
+    out = Path(args.out or tempfile.mkdtemp(prefix="bench-campaign-"))
+    spec = default_spec()
+    if args.cert:
+        cert = json.loads(Path(args.cert).read_text())
+    else:
+        import verify
+
+        print("computing the certificate (not timed) ...", flush=True)
+        cert = verify.certify(spec, with_max_uncertainty=False)
+    ctx = context(spec_to_dict(spec), cert, "proposed", spec.trajectory[0].name)
+    figures: dict = {"workers": args.workers, "formulation": spec.controller.formulation}
+    with DaskEngine(args.workers) as engine:
+        engine.client.run(warm, ctx)  # warm-up: the closed loop in every worker
+
+        c = _campaign(spec, cert, out / "overhead-dask", "montecarlo", args.overhead)
+        t_dask, mc2k = _timed(c, engine)
+        batch = max(1, min(25, math.ceil(args.overhead / (4 * args.workers))))
+        points = [montecarlo_point(spec, c.dims, 0, i) for i in range(args.overhead)]
+        work = [(ctx, r, p) for r, p in batches_of(list(range(args.overhead)), points, batch)]
+        with multiprocessing.get_context("spawn").Pool(args.workers, initializer=warm,
+                                                       initargs=(ctx,)) as pool:
+            pool.map(_pool_batch, work[:args.workers], chunksize=1)  # warm-up every process
+            t0 = time.perf_counter()
+            rows = [r for part in pool.imap_unordered(_pool_batch, work, chunksize=1) for r in part]
+            t_pool = time.perf_counter() - t0
+        assert len(rows) == args.overhead
+        figures["overhead"] = {"runs": args.overhead, "dask_s": t_dask, "pool_s": t_pool,
+                               "dask_over_pool": t_dask / t_pool - 1.0, "runs_per_task": batch}
+        print(f"overhead: {args.overhead} runs, Dask {t_dask:.1f} s vs pool {t_pool:.1f} s "
+              f"-> {100 * (t_dask / t_pool - 1):+.1f} % (target <= 10 %)", flush=True)
+
+        t_f, fal = _timed(_campaign(spec, cert, out / "falsify", "falsify", args.falsify), engine)
+        t_v, ver = _timed(_campaign(spec, cert, out / "vertices", "vertices", None), engine)
+        figures["falsify"] = {"runs": args.falsify, "seconds": t_f, "worst_INE": fal["worst"]["value"],
+                              "worst_parameters": fal["worst"]["parameters"], "progress": fal["progress"],
+                              "vertices": ver["runs"], "vertices_worst_INE": ver["worst"]["value"],
+                              "vertices_worst_parameters": ver["worst"]["parameters"],
+                              "montecarlo_runs": mc2k["runs"], "montecarlo_worst_INE": mc2k["worst"]["value"],
+                              "montecarlo_worst_parameters": mc2k["worst"]["parameters"]}
+        print(f"falsify INE: {fal['worst']['value']:.6g} within {args.falsify} runs ({t_f:.1f} s); worst vertex "
+              f"{ver['worst']['value']:.6g} of {ver['runs']}; worst of {mc2k['runs']} Monte Carlo "
+              f"{mc2k['worst']['value']:.6g}", flush=True)
+
+        t_mc, mc = _timed(_campaign(spec, cert, out / "montecarlo", "montecarlo", args.mc), engine)
+        figures["montecarlo"] = {"runs": args.mc, "seconds": t_mc, "runs_per_second": args.mc / t_mc,
+                                 "worst_INE": mc["worst"]["value"], "statistics": mc["statistics"],
+                                 "violations": mc["violations"]["count"]}
+        print(f"montecarlo: {args.mc} runs in {t_mc:.1f} s = {args.mc / t_mc:.1f} runs/s on {args.workers} "
+              f"workers (target < 120 s)", flush=True)
+    (out / "bench.json").write_text(json.dumps(figures, indent=1) + "\n")
+    print(f"figures in {out / 'bench.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
