@@ -110,6 +110,10 @@ def main(argv=None) -> int:
     except SimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f"interrupted: the runs done are kept in {out}/parts; the same command continues the campaign",
+              file=sys.stderr)
+        return 130
     finally:
         engine.__exit__(None, None, None)
     console = Console() if sys.stdout.isatty() else Console(width=160)
