@@ -124,7 +124,8 @@ def main(argv=None) -> int:
                   markup=False, highlight=False)
     if w is not None:
         console.print(f"worst {campaign.objective} = {w['value']:.6g} at run {w['run']} "
-                      f"({'inside' if w['in_certified_box'] else 'outside'} the certified claims): "
+                      f"({'inside' if w['in_certified_box'] else 'outside'} the certified box"
+                      f"{'' if summary['violations']['claimed'] else '; the certificate claims nothing here'}): "
                       f"{json.dumps(w['parameters'])}; trajectory in {out}/{w['npz']}", markup=False, highlight=False)
     v = summary["violations"]
     if v["count"]:
