@@ -25,10 +25,22 @@ def report_versions() -> dict[str, str]:
     return software_versions(("matplotlib", "jinja2", "typst"))
 
 
-def render_report(cert: dict[str, Any], sim: SimData | None, command: str) -> tuple[str, bytes]:
-    """The HTML text and the PDF bytes of one report; ``command`` is the command line that reproduces it."""
+def render_report(cert: dict[str, Any], sim: SimData | None, command: str,
+                  campaign: dict[str, Any] | None = None) -> tuple[str, bytes]:
+    """The HTML text and the PDF bytes of one report; ``command`` is the command line that reproduces it.
+
+    ``campaign`` (:func:`reports.campaign.load_campaign`) adds the campaign section after the simulation.
+    """
     figures = draw_all(cert, sim)
-    content = number_blocks(build_content(cert, sim, command, report_versions()), set(figures))
+    content = build_content(cert, sim, command, report_versions())
+    if campaign is not None:
+        from reports.campaign import campaign_figures, campaign_section
+
+        figures.update(campaign_figures(campaign))
+        ids = [s["id"] for s in content["sections"]]
+        at = ids.index("simulation") + 1 if "simulation" in ids else len(ids)
+        content["sections"].insert(at, campaign_section(campaign, sim))
+    content = number_blocks(content, set(figures))
     return render_html(content, figures), render_pdf(content, figures)
 
 

@@ -27,12 +27,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", required=True, help="write DIR/report.html and DIR/report.pdf")
     p.add_argument("--cert", metavar="FILE", help="reuse this certificate.json instead of computing it")
     p.add_argument("--sim", metavar="DIR", help="reuse this simulation folder (metrics.json, <run>.npz)")
+    p.add_argument("--campaign", metavar="DIR", help="add the section of this `python -m sim.campaign` folder")
     return p
 
 
 def _command(args: argparse.Namespace) -> str:
     parts = ["python", "-m", "reports"] + ([args.spec] if args.spec else []) + ["--out", args.out]
-    for flag, value in (("--cert", args.cert), ("--sim", args.sim)):
+    for flag, value in (("--cert", args.cert), ("--sim", args.sim), ("--campaign", args.campaign)):
         if value:
             parts += [flag, value]
     return shlex.join(parts)
@@ -56,6 +57,11 @@ def main(argv: list[str] | None = None) -> int:
                 raise ReportInputError(f"--cert {args.cert}: made for another spec than the default; pass that "
                                        "SPEC (or --sim) to simulate it")
         sim = load_sim(args.sim, cert) if args.sim else None
+        campaign = None
+        if args.campaign:
+            from reports.campaign import load_campaign
+
+            campaign = load_campaign(args.campaign)
     except (SpecError, ReportInputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -85,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         sim = load_sim(out / "sim", cert)
     t0 = time.perf_counter()
     with err.status("report: drawing figures, laying out HTML and PDF"):
-        html, pdf = render_report(cert, sim, _command(args))
+        html, pdf = render_report(cert, sim, _command(args), campaign)
         paths = write_report(out, html, pdf)
     for p in paths:
         err.print(f"wrote {p}")

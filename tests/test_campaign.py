@@ -302,3 +302,26 @@ def test_a_planted_counterexample_is_reported_loudly(short_spec, tmp_path, capsy
     assert code == 1 and "COUNTEREXAMPLE" in err
     assert s["violations"]["claimed"] and s["violations"]["count"] == 4
     assert s["violations"]["runs"][0]["reachability"] > 0
+
+
+def test_report_section_reads_the_campaign(short_spec, tmp_path):
+    from reports.campaign import campaign_figures, campaign_section, load_campaign
+    from reports.data import ReportInputError
+    from reports.fmt import num
+
+    _, spec = short_spec
+    s = run_campaign(_campaign(spec, tmp_path / "r"), LocalEngine())
+    data = load_campaign(tmp_path / "r")
+    rows = _rows(tmp_path / "r")
+    assert np.array_equal(data["INE"], [r["INE"] for r in rows])
+    section = campaign_section(data, None)
+    text = json.dumps(section, ensure_ascii=False)
+    stats = next(b for b in section["blocks"] if b.get("id") == "tab-campaign-stats")
+    assert stats["rows"][0][4] == num(max(r["INE"] for r in rows)) and stats["rows"][1][1] == num(
+        min(r["INU"] for r in rows))
+    assert f"run {s['worst']['run']}" in text and "no run can contradict" in text
+    figs = campaign_figures(data)
+    assert set(figs) == {"campaign-dist", "campaign-progress"} and all("<svg" in v for v in figs.values())
+    (tmp_path / "r" / "summary.json").write_text("{}")
+    with pytest.raises(ReportInputError, match="summary.json lacks runs"):
+        load_campaign(tmp_path / "r")
