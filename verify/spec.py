@@ -43,6 +43,7 @@ __all__ = [
     "FORMULATIONS",
     "GAIN_FORMULATIONS",
     "CONTROLLERS",
+    "DISTURBANCES",
 ]
 
 FORMULATIONS = ("paper", "separated", "product")
@@ -50,6 +51,7 @@ FORMULATIONS = ("paper", "separated", "product")
 GAIN_FORMULATIONS = (*FORMULATIONS, "table1")
 CONTROLLERS = ("proposed", "componentwise", "vector")
 MIN_LINKS, MAX_LINKS = 2, 6  # the n-link description: 2 to 6 joints
+DISTURBANCES = ("none", "constant", "step", "sine", "random")
 
 
 class SpecError(ValueError):
@@ -314,6 +316,38 @@ class Simulation:
     )
     vector_gain: float | None = _doc(
         "U0 of the unit-vector baseline in N·m; default: sized by its existence condition.", GAIN, default=None
+    )
+    disturbance: str = _doc(
+        "Torque disturbance d(t) added to u in the plant: none, constant, step, sine or random (band-limited: "
+        "a multisine of 8 tones up to disturbance_frequency with seeded random phases; |d_i| ≤ amplitude_i).",
+        default="none",
+    )
+    disturbance_amplitude: tuple[float, float] = _doc(
+        "Peak |d_i| per joint in N·m; within uncertainty.disturbance for the certified claims.",
+        Range(0.0, 1e4, "N·m"), default=(0.0, 0.0),
+    )
+    disturbance_frequency: float = _doc("Sine frequency / random band edge in Hz.", Range(1e-3, 1e4, "Hz"),
+                                        default=1.0)
+    disturbance_start: float = _doc("Time of the step in s (step only).", Range(0.0, 1e4, "s"), default=0.0)
+    disturbance_seed: int = _doc("Seed of the random disturbance's phases.", Range(0, 2**32 - 1, text="[0, 2^32 - 1]"),
+                                 default=0)
+    noise_q: tuple[float, float] = _doc(
+        "Standard deviation of the measurement noise on q_i in rad (white Gaussian samples on the output "
+        "grid, linearly interpolated between them; the controller sees q + noise).", Range(0.0, 1.0, "rad"),
+        default=(0.0, 0.0)
+    )
+    noise_qdot: tuple[float, float] = _doc(
+        "Standard deviation of the measurement noise on q̇_i in rad/s (as noise_q).", Range(0.0, 100.0, "rad/s"),
+        default=(0.0, 0.0)
+    )
+    noise_seed: int = _doc("Seed of the measurement noise.", Range(0, 2**32 - 1, text="[0, 2^32 - 1]"), default=0)
+    chattering_cutoff: float = _doc(
+        "Chattering metric: share of ∫‖u‖² above this frequency in Hz, below the grid's Nyquist "
+        "frequency 1/(2 dt).", Range(1e-3, 1e6, "Hz"), default=10.0
+    )
+    initial_offset: tuple[float, float] = _doc(
+        "Campaigns draw q(0) = q_ref(0) + o with |o_i| ≤ initial_offset_i in rad (the sweep uses o = 0).",
+        Range(0.0, math.pi, "rad", text="[0, π]"), default=(0.0, 0.0),
     )
 
 
@@ -594,6 +628,11 @@ def _validate(spec: Spec) -> None:
                f"unknown controller; known: {', '.join(CONTROLLERS)}")
         _check(sim.controllers.count(c) == 1, f"simulation.controllers[{i}]", c, "listed twice")
     _validate_chain(spec)
+    # campaign settings: each number's own range is checked where it is read; here the name and what involves two
+    _check(sim.disturbance in DISTURBANCES, "simulation.disturbance", sim.disturbance,
+           f"must be one of {', '.join(DISTURBANCES)}")
+    _check(0 < sim.chattering_cutoff < 0.5 / sim.dt, "simulation.chattering_cutoff", sim.chattering_cutoff,
+           f"must be in (0, 1/(2 dt) = {0.5 / sim.dt:g}) Hz")
 
 
 def parse_spec(text: str, source: str = "spec") -> Spec:
