@@ -186,35 +186,44 @@ class _Witnesses:
             pts = np.moveaxis(s, 2, 1) * dpi_max  # (N, n², p)
             self.offer(np.repeat(q, n * n, axis=0), pts.reshape(-1, p), np.repeat(Yq, n * n, axis=0))
 
-    def polish(self, entries: np.ndarray, qlo: np.ndarray, qhi: np.ndarray, maxiter: int = 40) -> None:
-        """L-BFGS-B from each entry's witness, maximising |F_e| over Q × Π (numeric gradients)."""
+    def polish(self, entries: np.ndarray, qlo: np.ndarray, qhi: np.ndarray, maxiter: int = 30) -> None:
+        """L-BFGS-B in q from each entry's witness with its δπ fixed (numeric gradients), then the first-order
+        worst parameter vertices again at the points reached.
+
+        The worst δπ sits at a vertex of the parameter box for these matrices as a rule, which the vertex
+        candidates find; searching q alone keeps the search at n − 1 dimensions instead of n − 1 + p.
+        """
         from scipy.optimize import minimize
 
         basis = self.basis
-        d = qlo.size
-        dpi_max = np.asarray(basis.pi_radius, dtype=float)
-        bounds = [(float(a), float(b)) for a, b in zip(qlo, qhi)] + [(-float(r), float(r)) for r in dpi_max]
-        lo_b = np.array([b[0] for b in bounds])
-        hi_b = np.array([b[1] for b in bounds])
-
+        bounds = [(float(a), float(b)) for a, b in zip(qlo, qhi)]
+        reached = []
         for e in entries:
-            def f(z, e=e):
+            dpi = self.dpi[e].copy()
+
+            def f(z, e=e, dpi=dpi):
                 with np.errstate(all="ignore"):
                     try:
-                        v = _flat(point_values(basis, z[None, :d], z[None, d:]))[0, e]
+                        v = _flat(point_values(basis, z[None], dpi[None]))[0, e]
                     except np.linalg.LinAlgError:
                         return 0.0
                 return -abs(v) if np.isfinite(v) else 0.0
 
-            z0 = np.concatenate([self.q[e], self.dpi[e]])
-            scale = np.maximum(abs(f(z0)), 1e-300)
+            z0 = self.q[e].copy()
+            scale = max(abs(f(z0)), 1e-300)
             try:
                 res = minimize(lambda z, s=scale: f(z) / s, z0, method="L-BFGS-B", bounds=bounds,
                                options={"maxiter": maxiter})
             except (ValueError, FloatingPointError):
                 continue
-            z = np.clip(res.x, lo_b, hi_b)  # inside the real box, whatever the optimiser's status
-            self.offer(z[None, :d], z[None, d:])
+            z = np.clip(res.x, qlo, qhi)  # inside the real box, whatever the optimiser's status
+            self.offer(z[None], dpi[None])
+            reached.append(z)
+        if reached:
+            pts = np.array(reached)
+            dpi_max = np.asarray(basis.pi_radius, dtype=float)
+            self.candidates(pts, np.broadcast_to(-dpi_max, (len(pts), dpi_max.size)),
+                            np.broadcast_to(dpi_max, (len(pts), dpi_max.size)))
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -372,12 +381,16 @@ def bound_basis(
         U = np.vstack([U[keep], _flat(enc.upper)])
         rho = np.concatenate([rho[keep], enc.rho])
         W = np.vstack([W[keep], enc.weight])
-        timed("witnesses", wit.candidates, 0.5 * clo[:, :d] + 0.5 * chi[:, :d], clo[:, d:], chi[:, d:])
+        # Witness candidates from the children of the deciding boxes (first in ``chosen``) and of the next
+        # ones, not from every child: the search costs as much as the enclosures otherwise.
+        m = min(chosen.size, max(len(deciding), 64))
+        sel = np.concatenate([np.arange(m), chosen.size + np.arange(m)])
+        timed("witnesses", wit.candidates, 0.5 * clo[sel, :d] + 0.5 * chi[sel, :d], clo[sel, d:], chi[sel, d:])
 
     up = U.max(axis=0)
     open_e = up > thresholds(wit.value)
     if polish and np.any(open_e):
-        timed("polish", wit.polish, np.flatnonzero(open_e), qlo, qhi, maxiter=80)
+        timed("polish", wit.polish, np.flatnonzero(open_e), qlo, qhi, maxiter=60)
 
     # Rigorous lowers at the witnesses (one arb evaluation per distinct point).
     lower = np.zeros(E)

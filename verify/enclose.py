@@ -43,7 +43,7 @@ CasADi folded in floating point are part of its definition.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -93,6 +93,7 @@ class _Functions:
     float_fn: ca.Function  # q -> (p·n², 1), each Y_k column-major
     program: Program
     jac_program: Program  # q -> (p·n², d): ∂Y_k/∂q_i
+    maps: dict = field(default_factory=dict)  # N -> float_fn.map(N)
 
 
 _CACHE: dict[int, tuple[object, _Functions]] = {}
@@ -126,7 +127,16 @@ def basis_values(basis, q: np.ndarray) -> np.ndarray:
     """Float Y_k at points ``q`` (B, n-1) -> (B, p, n, n)."""
     f = basis_functions(basis)
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    v = np.array(f.float_fn.map(q.shape[0])(q.T))
+    N = q.shape[0]
+    if N == 1:
+        v = np.array(f.float_fn(q.T))
+    else:
+        mapped = f.maps.get(N)
+        if mapped is None:  # building a map costs far more than evaluating it: keep it
+            if len(f.maps) > 64:
+                f.maps.clear()
+            mapped = f.maps[N] = f.float_fn.map(N)
+        v = np.array(mapped(q.T))
     return _unstack(v, f.p, f.n)
 
 
