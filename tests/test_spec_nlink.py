@@ -2,17 +2,22 @@
 2-link engine with one line."""
 
 import dataclasses
+import json
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from verify.spec import (
     DEFAULT_TOML,
     Arm,
     Link,
+    Payload,
     SpecError,
+    Uncertainty,
     default_spec,
     paper_class_violation,
     parse_spec,
@@ -178,3 +183,32 @@ def test_engines_refuse_a_spec_outside_the_paper_class_with_one_line(tmp_path, m
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1 and "arm.link = 3 links" in lines[0], r.stderr
     assert not out.exists()
+
+
+@st.composite
+def nlink_specs(draw):
+    n = draw(st.integers(2, 6))
+    pos = st.floats(0.1, 5.0)
+    links = []
+    for _ in range(n):
+        L, m = draw(pos), draw(pos)
+        com = draw(st.one_of(st.none(), st.floats(0.05, 1.0).map(lambda f, L=L: f * L)))
+        links.append(Link(length=L, mass=m, com=com, inertia=draw(st.floats(0, 0.5)) * m * L**2,
+                          viscous=draw(st.sampled_from([0.0, 0.3])), coulomb=draw(st.sampled_from([0.0, 0.1]))))
+    arm = Arm(tuple(links), gravity=draw(st.sampled_from([0.0, 9.81])), payload=Payload(draw(st.floats(0, 2))))
+    rel = st.lists(st.floats(0, 0.9), min_size=n, max_size=n).map(tuple)
+    unc = Uncertainty(mass=draw(rel), q=tuple((-1.0, 2.0) for _ in range(n - 1)), inertia=draw(rel),
+                      payload=draw(st.floats(0, 1)), friction=draw(rel), disturbance=draw(rel))
+    base = default_spec()
+    ctl = dataclasses.replace(base.controller, lambda_=(5.0,) * n, eta=(0.01,) * n)
+    return dataclasses.replace(base, arm=arm, uncertainty=unc, controller=ctl)
+
+
+@settings(max_examples=60, deadline=None)
+@given(nlink_specs())
+def test_any_nlink_spec_round_trips_through_its_canonical_data(spec):
+    data = json.loads(json.dumps(spec_to_dict(spec)))
+    back = spec_from_dict(data)
+    assert back == spec and spec_sha256(back) == spec_sha256(spec)
+    # the compact layout: point-mass arms keep the paper's keys, others write one table per link
+    assert ("lengths" in data["arm"]) == all(k.is_point_mass for k in spec.arm.links)
