@@ -312,3 +312,30 @@ def test_three_link_family_bounds_hold_against_sampling():
         up = np.asarray(res.bounds[name].upper)
         assert np.all(np.abs(vals[name]) <= up * (1 + SLACK)), name
         assert np.all(np.asarray(res.bounds[name].lower) <= up)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# part A's model (verify.chain.inertia_basis) on the shipped n-link examples
+# --------------------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("example", ["arm2_vertical", "arm3", "arm4"])
+def test_chain_examples_box_uppers_hold_against_sampling(example):
+    from pathlib import Path
+
+    from verify.chain import inertia_basis
+    from verify.spec import load_spec
+
+    spec = load_spec(Path(__file__).parent.parent / "examples" / "nlink" / f"{example}.toml")
+    basis = inertia_basis(spec.arm, spec.uncertainty)
+    q = np.array(spec.uncertainty.q)
+    rng = np.random.default_rng(20)
+    B = 40
+    lo, hi = _random_boxes(rng, q[:, 0], q[:, 1], B, 0.05)
+    dpi = basis.pi_radius
+    plo, phi = np.broadcast_to(-dpi, (B, dpi.size)).copy(), np.broadcast_to(dpi, (B, dpi.size)).copy()
+    enc = en.enclose(basis, lo, hi, plo, phi)
+    assert enc.ok.mean() > 0.9  # part A's short closed forms: 0.05 rad boxes are proved nearly everywhere
+    qs, d, idx = _random_points(rng, lo, hi, plo, phi, 30)
+    vals = en.point_values(basis, qs, d)
+    for name in en.QUANTITIES:
+        v = np.abs(vals[name])
+        assert np.all(v <= enc.upper[name][idx] * (1 + SLACK) + SLACK * np.max(v)), name
