@@ -305,6 +305,7 @@ def bound_basis(
 
     enc = timed("enclose", enclose, basis, BQlo, BQhi, BPlo, BPhi)
     U = _flat(enc.upper)  # (B, E)
+    Upt = _flat(enc.point)  # the same at each box's centre q: U − Upt is what the width of Q costs
     rho, W = enc.rho, enc.weight
     # Each δπ_k's share of Ē, at the centre of Q (finite even where the root box is not yet proved).
     qc = 0.5 * qlo + 0.5 * qhi
@@ -361,6 +362,17 @@ def bound_basis(
         else:
             scores = qs
         dim = np.argmax(scores, axis=1)
+        if split_parameters:
+            # Split q where the width of Q costs more than the parameter box on the entry that makes the box
+            # excessive (box upper − centre upper vs centre upper − lower), the parameters otherwise.
+            ratio = np.where(np.isfinite(Uo[chosen]), (Uo[chosen] - thr[open_e]) / scale, np.inf)
+            e_star = np.flatnonzero(open_e)[np.argmax(ratio, axis=1)]
+            qcost = U[chosen, e_star] - Upt[chosen, e_star]
+            pcost = Upt[chosen, e_star] - wit.value[e_star]
+            want_q = ~(qcost < pcost) | ~proved
+            qdim = np.argmax(qs, axis=1)
+            pdim = d + np.argmax(np.where(dpi > 0, (BPhi[chosen] - BPlo[chosen]) * importance, -1.0), axis=1)
+            dim = np.where(want_q, qdim, pdim)
         lo_all = np.hstack([BQlo[chosen], BPlo[chosen]])
         hi_all = np.hstack([BQhi[chosen], BPhi[chosen]])
         rows = np.arange(chosen.size)
@@ -379,6 +391,7 @@ def bound_basis(
         BPlo = np.vstack([BPlo[keep], clo[:, d:]])
         BPhi = np.vstack([BPhi[keep], chi[:, d:]])
         U = np.vstack([U[keep], _flat(enc.upper)])
+        Upt = np.vstack([Upt[keep], _flat(enc.point)])
         rho = np.concatenate([rho[keep], enc.rho])
         W = np.vstack([W[keep], enc.weight])
         # Witness candidates from the children of the deciding boxes (first in ``chosen``) and of the next

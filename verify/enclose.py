@@ -389,6 +389,7 @@ class Enclosure:
     ok: np.ndarray
     Ebar: np.ndarray
     weight: np.ndarray
+    point: dict[str, np.ndarray] | None = None  # the same bounds at the box's centre q (Π' kept): what q costs
 
 
 def _imul(a, b):
@@ -470,13 +471,18 @@ def enclose(basis, qlo: np.ndarray, qhi: np.ndarray, plo: np.ndarray | None = No
     second = False if mean_value else None
     upper, theta, ok, Ebar, weight, Mo, G, X = _forms(basis, Y, plo, phi, direct, mv, second_order=second)
     if mean_value:
-        for k, v in _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct).items():
+        mvf, point = _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct)
+        for k, v in mvf.items():
             upper[k] = np.minimum(upper[k], v)
+        point = dict(point)
+        point["abs_delta_G_abs_M_o"] = umatmul(point["delta_G"], _abs_upper(Mo))
+    else:
+        point = None
     upper["abs_delta_G_abs_M_o"] = umatmul(upper["delta_G"], _abs_upper(Mo))
-    return Enclosure(upper, theta, ok, Ebar, weight)
+    return Enclosure(upper, theta, ok, Ebar, weight, point)
 
 
-def _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct) -> dict[str, np.ndarray]:
+def _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct):
     """Mean-value form in q: sup_{Q×Π'} |F_ij| ≤ sup_{Π'} |F_ij(q_m, ·)| + Σ_i upper|∂F_ij/∂q_i|(Q×Π')·ρ_i.
 
     q_m is a float point of Q and ρ_i ≥ max(q_hi,i − q_m,i, q_m,i − q_lo,i). F is smooth on Q × Π' where M is
@@ -486,6 +492,8 @@ def _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct) -> dict[str, np.nda
     * ∂M⁻¹/∂q_i = −M⁻¹ dM_i M⁻¹;
     * ∂ΔG/∂q_i = −M⁻¹ dM_i M⁻¹ + G dMo_i G;
     * ∂(ΔG·Mo)/∂q_i = ∂(M⁻¹Mo)/∂q_i = −M⁻¹ dM_i M⁻¹ Mo + M⁻¹ dMo_i.
+
+    Returns the bounds and the point term (the bounds at q_m alone).
     """
     B, d = qlo.shape
     pi0 = np.asarray(basis.pi_nominal, dtype=float)
@@ -511,7 +519,7 @@ def _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct) -> dict[str, np.nda
         }
         for k, der in ders.items():
             out[k] = _up(out[k] + _up(_abs_upper(der) * rad[:, i, None, None]))
-    return {k: np.where(np.isnan(v), _INF, v) for k, v in out.items()}
+    return {k: np.where(np.isnan(v), _INF, v) for k, v in out.items()}, point
 
 
 def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None):
