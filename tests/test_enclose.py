@@ -221,7 +221,7 @@ def test_arb_values_contain_float_values():
 # the pool on the paper's arm, against the existing engine
 # --------------------------------------------------------------------------------------------------------------
 PAPER_BOXES = 1000
-PAPER_FACTOR = 1.5  # measured at 1000 boxes: ≤ 1.44 (ΔG), 20000 boxes: ≤ 1.013
+PAPER_FACTOR = 1.3  # measured: ≤ 1.22 at 1000 boxes (ΔG·Mo), ≤ 1.0007 at 20000 boxes
 
 
 @pytest.fixture(scope="module")
@@ -339,3 +339,24 @@ def test_chain_examples_box_uppers_hold_against_sampling(example):
     for name in en.QUANTITIES:
         v = np.abs(vals[name])
         assert np.all(v <= enc.upper[name][idx] * (1 + SLACK) + SLACK * np.max(v)), name
+
+
+def test_fixture_family_is_part_a_model():
+    """The bench family from the test basis (raw Jacobian products) and from verify.chain agree."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent.parent / "bench"))
+    import scale
+
+    for n in (2, 4):
+        a, alo, ahi = scale.family(n, fixture=False)
+        b, blo, bhi = scale.family(n, fixture=True)
+        assert np.array_equal(alo, blo) and np.array_equal(ahi, bhi)
+        q = np.random.default_rng(n).uniform(alo, ahi, (20, n - 1))
+        for pi_a, pi_b in ((a.pi_nominal, b.pi_nominal), (a.pi_nominal + a.pi_radius, None)):
+            Ma = np.einsum("k,bkij->bij", pi_a, en.basis_values(a, q))
+            if pi_b is None:  # the same parameter point, matched by name
+                pi_b = np.array([dict(zip(a.names, pi_a))[{"payload": "m_payload"}.get(k, k)] for k in b.names])
+            Mb = np.einsum("k,bkij->bij", pi_b, en.basis_values(b, q))
+            assert np.allclose(Ma, Mb, rtol=1e-13, atol=1e-13)
