@@ -367,8 +367,9 @@ def bound_basis(
             # excessive (box upper − centre upper vs centre upper − lower), the parameters otherwise.
             ratio = np.where(np.isfinite(Uo[chosen]), (Uo[chosen] - thr[open_e]) / scale, np.inf)
             e_star = np.flatnonzero(open_e)[np.argmax(ratio, axis=1)]
-            qcost = U[chosen, e_star] - Upt[chosen, e_star]
-            pcost = Upt[chosen, e_star] - wit.value[e_star]
+            with np.errstate(invalid="ignore"):  # inf − inf on unproved boxes: NaN, which splits q below
+                qcost = U[chosen, e_star] - Upt[chosen, e_star]
+                pcost = Upt[chosen, e_star] - wit.value[e_star]
             want_q = ~(qcost < pcost) | ~proved
             qdim = np.argmax(qs, axis=1)
             pdim = d + np.argmax(np.where(dpi > 0, (BPhi[chosen] - BPlo[chosen]) * importance, -1.0), axis=1)
