@@ -43,7 +43,7 @@ CasADi folded in floating point are part of its definition.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -93,6 +93,7 @@ class _Functions:
     float_fn: ca.Function  # q -> (p·n², 1), each Y_k column-major
     program: Program
     jac_program: Program  # q -> (p·n², d): ∂Y_k/∂q_i
+    maps: dict = field(default_factory=dict)  # N -> float_fn.map(N)
 
 
 _CACHE: dict[int, tuple[object, _Functions]] = {}
@@ -126,7 +127,16 @@ def basis_values(basis, q: np.ndarray) -> np.ndarray:
     """Float Y_k at points ``q`` (B, n-1) -> (B, p, n, n)."""
     f = basis_functions(basis)
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    v = np.array(f.float_fn.map(q.shape[0])(q.T))
+    N = q.shape[0]
+    if N == 1:
+        v = np.array(f.float_fn(q.T))
+    else:
+        mapped = f.maps.get(N)
+        if mapped is None:  # building a map costs far more than evaluating it: keep it
+            if len(f.maps) > 64:
+                f.maps.clear()
+            mapped = f.maps[N] = f.float_fn.map(N)
+        v = np.array(mapped(q.T))
     return _unstack(v, f.p, f.n)
 
 
@@ -379,6 +389,7 @@ class Enclosure:
     ok: np.ndarray
     Ebar: np.ndarray
     weight: np.ndarray
+    point: dict[str, np.ndarray] | None = None  # the same bounds at the box's centre q (Π' kept): what q costs
 
 
 def _imul(a, b):
@@ -460,13 +471,18 @@ def enclose(basis, qlo: np.ndarray, qhi: np.ndarray, plo: np.ndarray | None = No
     second = False if mean_value else None
     upper, theta, ok, Ebar, weight, Mo, G, X = _forms(basis, Y, plo, phi, direct, mv, second_order=second)
     if mean_value:
-        for k, v in _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct).items():
+        mvf, point = _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct)
+        for k, v in mvf.items():
             upper[k] = np.minimum(upper[k], v)
+        point = dict(point)
+        point["abs_delta_G_abs_M_o"] = umatmul(point["delta_G"], _abs_upper(Mo))
+    else:
+        point = None
     upper["abs_delta_G_abs_M_o"] = umatmul(upper["delta_G"], _abs_upper(Mo))
-    return Enclosure(upper, theta, ok, Ebar, weight)
+    return Enclosure(upper, theta, ok, Ebar, weight, point)
 
 
-def _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct) -> dict[str, np.ndarray]:
+def _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct):
     """Mean-value form in q: sup_{Q×Π'} |F_ij| ≤ sup_{Π'} |F_ij(q_m, ·)| + Σ_i upper|∂F_ij/∂q_i|(Q×Π')·ρ_i.
 
     q_m is a float point of Q and ρ_i ≥ max(q_hi,i − q_m,i, q_m,i − q_lo,i). F is smooth on Q × Π' where M is
@@ -476,6 +492,8 @@ def _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct) -> dict[str, np.nda
     * ∂M⁻¹/∂q_i = −M⁻¹ dM_i M⁻¹;
     * ∂ΔG/∂q_i = −M⁻¹ dM_i M⁻¹ + G dMo_i G;
     * ∂(ΔG·Mo)/∂q_i = ∂(M⁻¹Mo)/∂q_i = −M⁻¹ dM_i M⁻¹ Mo + M⁻¹ dMo_i.
+
+    Returns the bounds and the point term (the bounds at q_m alone).
     """
     B, d = qlo.shape
     pi0 = np.asarray(basis.pi_nominal, dtype=float)
@@ -501,7 +519,7 @@ def _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct) -> dict[str, np.nda
         }
         for k, der in ders.items():
             out[k] = _up(out[k] + _up(_abs_upper(der) * rad[:, i, None, None]))
-    return {k: np.where(np.isnan(v), _INF, v) for k, v in out.items()}
+    return {k: np.where(np.isnan(v), _INF, v) for k, v in out.items()}, point
 
 
 def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None):
