@@ -97,3 +97,13 @@ def test_margin_brackets_certified_and_not():
     assert m["margin"] >= 1.0  # the design itself is certified
     assert margin.probe(spec, "product", m["margin"]) == "certified"
     assert m["above_status"] in ("refuted", "undecided", "limit") and m["above"] - m["margin"] <= 0.25
+
+
+def test_an_unproved_box_gives_no_certificate():
+    """Where ρ(Ē) < 1 is not proved on some box within the budget, nothing sound can be written: BoundsError
+    (the CLI prints UNDECIDED and exits 1, as for the two-link engine)."""
+    from verify.bounds import BoundsError
+
+    spec = _small(load_spec("examples/nlink/arm4.toml"), 2)
+    with pytest.raises(BoundsError, match="not bounded on every box"):
+        certify_chain(spec, with_max_uncertainty=False)

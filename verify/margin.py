@@ -28,7 +28,9 @@ __all__ = ["probe", "scaling_margin"]
 
 
 def _is_m(B, tau: float) -> bool:
-    return m_matrix_test(shifted_identity_minus(np.asarray(B, dtype=float).tolist(), tau))[0]
+    """τI − B a nonsingular M-matrix, exactly; an infinite bound (a box not proved yet) is not one."""
+    B = np.asarray(B, dtype=float)
+    return bool(np.all(np.isfinite(B))) and m_matrix_test(shifted_identity_minus(B.tolist(), tau))[0]
 
 
 def probe(spec: Spec, formulation: str, scale: float) -> str:
@@ -36,11 +38,12 @@ def probe(spec: Spec, formulation: str, scale: float) -> str:
     from .pipeline import chain_bounds  # the engine; imported here so that the module stays light
 
     name, tau = SOUND_BOUND[formulation], safe_tau(spec)
-    result = chain_bounds(spec, scale=scale)
+    result = chain_bounds(spec, scale=scale, stop=lambda U: _is_m(U[name], 1.0) and _is_m(U[name], tau))
     upper = result.bounds[name].upper
     if _is_m(upper, 1.0) and _is_m(upper, tau):
         return "certified"
-    if formulation == "product" and not _is_m(result.bounds[name].lower, tau):
+    lower = result.bounds[name].lower
+    if formulation == "product" and np.all(np.isfinite(lower)) and not _is_m(lower, tau):
         return "refuted"  # the attained sup of |ΔG·Mo| already fails: so does every sound bound above it
     return "undecided"
 

@@ -75,10 +75,11 @@ def certify(
 
 
 def chain_bounds(spec: Spec, rel_tol: float | None = None, scale: float = 1.0,
-                 progress: Callable[[str], None] | None = None):
+                 progress: Callable[[str], None] | None = None, stop: Callable | None = None):
     """The n-link engine (:func:`verify.bnb.bound_basis`) on the spec's box, the parameter box scaled by ``scale``.
 
-    The scaled radii are rounded up, so the box bounded contains the real scaled box.
+    The scaled radii are rounded up, so the box bounded contains the real scaled box. ``stop(uppers)`` ends the
+    refinement early (decide, then tighten: the margin's probes stop once they are decided).
     """
     import dataclasses
 
@@ -92,7 +93,8 @@ def chain_bounds(spec: Spec, rel_tol: float | None = None, scale: float = 1.0,
         basis = dataclasses.replace(basis, pi_radius=np.nextafter(basis.pi_radius * scale, np.inf))
     q = np.asarray(spec.uncertainty.q, dtype=float)
     settings = spec.bounds
-    return bound_basis(basis, q[:, 0], q[:, 1], rel_tol=rel_tol, max_boxes=settings.max_boxes, progress=progress)
+    return bound_basis(basis, q[:, 0], q[:, 1], rel_tol=rel_tol, max_boxes=settings.max_boxes, progress=progress,
+                       stop=stop)
 
 
 def certify_chain(
@@ -109,7 +111,10 @@ def certify_chain(
     paper's arm alone), the box as q ranges and a parameter box, and ``proof.partition``: the boxes that prove
     every upper bound, each with its enclosures.
     """
+    import numpy as np
+
     from . import margin
+    from .bounds import BoundsError
     from .chain import inertia_basis
 
     if spec.controller.formulation in ("paper", "table1"):
@@ -118,6 +123,11 @@ def certify_chain(
     say = progress or (lambda _msg: None)
     say("worst-case bounds over the box (n-link engine)")
     result = chain_bounds(spec, rel_tol=rel_tol, progress=lambda m: say(f"bounds: {m}"))
+    infinite = [name for name, b in result.bounds.items() if not np.all(np.isfinite(b.upper))]
+    if infinite:  # as the two-link engine: nothing sound to write
+        raise BoundsError(f"n-link engine: {', '.join(infinite)} not bounded on every box within max_boxes = "
+                          f"{spec.bounds.max_boxes} (rho(E) < 1 not proved everywhere): no sound certificate; "
+                          "narrow the q ranges or the box, or raise bounds.max_boxes")
     basis = inertia_basis(spec.arm, spec.uncertainty)
     say("xi: M-matrix and positive-definiteness certificates")
     doc = {
