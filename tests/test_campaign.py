@@ -261,8 +261,7 @@ def test_a_killed_worker_loses_no_run(short_spec, cluster, tmp_path):
 @pytest.mark.slow
 def test_reachability_of_proposed_in_the_certified_box_on_an_embedded_cluster(tmp_path, capsys):
     """The certificate (verify.certify, product gains) claims s_i ṡ_i + η_i |s_i| ≤ 0 outside the layer."""
-    spec_text = DEFAULT_TOML.replace('# formulation = "paper"', 'formulation = "product"').replace(
-        "tf = 5.0", "tf = 2.0")
+    spec_text = DEFAULT_TOML.replace("tf = 5.0", "tf = 2.0")  # proposed: the verdict's (product) gains
     path = tmp_path / "product.toml"
     path.write_text(spec_text, encoding="utf-8")
     out = tmp_path / "reach"

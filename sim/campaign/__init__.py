@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from verify.certificate import write_atomic
+from verify.gains import gain_formulation
 from verify.spec import Spec, spec_sha256, spec_to_dict
 
 from ..errors import SimError
@@ -124,7 +125,7 @@ def claims_apply(c: Campaign) -> bool:
     formulation of a certified design."""
     if c.controller != "proposed" or not c.certificate or c.certificate.get("verdict") != "certified":
         return False
-    f = c.spec.controller.formulation
+    f = gain_formulation(c.spec, c.certificate)  # the spec's choice, else the one that decided the verdict
     forms = c.certificate.get("gains", {}).get("formulations", {})
     return f in ("product", "separated") and bool(forms.get(f, {}).get("feasible"))
 
