@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .graph import Program
+from .graph import OperatorArithmetic, Program
 from .interval import NumpyIntervals
 
 __all__ = [
@@ -669,7 +669,7 @@ def point_values(basis, q: np.ndarray, dpi: np.ndarray, Yq: np.ndarray | None = 
     return {"M_inv": Minv, "delta_G": dG, "delta_G_M_o": dG @ Mo, "abs_delta_G_abs_M_o": np.abs(dG) @ np.abs(Mo)}
 
 
-class _Arb:
+class _Arb(OperatorArithmetic):
     """python-flint ``arb`` rules for :func:`verify.graph.walk` (rigorous balls)."""
 
     def __init__(self):
@@ -679,30 +679,6 @@ class _Arb:
 
     def const(self, c, like):
         return self.arb(float(c))
-
-    def add(self, a, b):
-        return a + b
-
-    def sub(self, a, b):
-        return a - b
-
-    def mul(self, a, b):
-        return a * b
-
-    def div(self, a, b):
-        return a / b
-
-    def neg(self, a):
-        return -a
-
-    def twice(self, a):
-        return 2 * a
-
-    def sq(self, a):
-        return a * a
-
-    def inv(self, a):
-        return 1 / a
 
     def sqrt(self, a):
         return a.sqrt()

@@ -17,7 +17,7 @@ from typing import Any
 
 import casadi as ca
 
-__all__ = ["UnsupportedOperation", "Program", "walk"]
+__all__ = ["UnsupportedOperation", "Program", "OperatorArithmetic", "walk"]
 
 
 class UnsupportedOperation(NotImplementedError):
@@ -62,6 +62,35 @@ class Program:
             raise UnsupportedOperation(
                 f"{type(arithmetic).__name__} has no rule for CasADi operation(s): {', '.join(missing)}"
             )
+
+
+class OperatorArithmetic:
+    """The rules of :func:`walk` for number types whose Python operators are already the arithmetic wanted
+    (exact field elements, arb balls); subclasses add ``const`` and the functions (sin, cos, sqrt, ...)."""
+
+    def add(self, a, b):
+        return a + b
+
+    def sub(self, a, b):
+        return a - b
+
+    def mul(self, a, b):
+        return a * b
+
+    def div(self, a, b):
+        return a / b
+
+    def neg(self, a):
+        return -a
+
+    def twice(self, a):
+        return 2 * a
+
+    def sq(self, a):
+        return a * a
+
+    def inv(self, a):
+        return 1 / a
 
 
 def walk(program: Program, inputs: Sequence[Sequence[Any]], arithmetic: Any) -> list[list[Any]]:

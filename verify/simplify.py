@@ -20,7 +20,7 @@ from fractions import Fraction
 import casadi as ca
 import sympy as sp
 
-from .graph import Program, walk
+from .graph import OperatorArithmetic, Program, walk
 
 __all__ = ["FieldArithmetic", "Constants", "simplify_entry", "to_casadi", "SYMBOLS"]
 
@@ -35,35 +35,11 @@ class _Q2:
     """Marker for the elbow angle: the graph may use it only as cos q2 or sin q2."""
 
 
-class FieldArithmetic:
+class FieldArithmetic(OperatorArithmetic):
     """Arithmetic in the field of rational functions Q(δm1, δm2, s, c), cancelled at every step."""
 
     def const(self, value, like):
         return _FIELD(sp.Rational(Fraction(value)))
-
-    def add(self, a, b):
-        return a + b
-
-    def sub(self, a, b):
-        return a - b
-
-    def mul(self, a, b):
-        return a * b
-
-    def div(self, a, b):
-        return a / b
-
-    def neg(self, a):
-        return -a
-
-    def twice(self, a):
-        return 2 * a
-
-    def sq(self, a):
-        return a * a
-
-    def inv(self, a):
-        return 1 / a
 
     def cos(self, a):
         if a is not _Q2:
