@@ -37,8 +37,9 @@ import numpy as np
 
 from .bounds import MatrixBound, ScalarBound
 from .enclose import QUANTITIES, arb_values, basis_values, enclose, point_values
+from .spec import Spec
 
-__all__ = ["Partition", "EngineResult", "bound_basis", "decides", "default_rel_tol"]
+__all__ = ["Partition", "EngineResult", "bound_basis", "bound_spec", "decides", "default_rel_tol"]
 
 
 def default_rel_tol(n: int) -> float:
@@ -436,3 +437,23 @@ def bound_basis(
     total = time.perf_counter() - t0
     clock["pool"] = total - sum(clock.values())
     return EngineResult(bounds, part, evaluated, total, rel, clock)
+
+
+def bound_spec(spec: Spec, rel_tol: float | None = None, scale: float = 1.0,
+                 progress: Callable[[str], None] | None = None, stop: Callable | None = None):
+    """The n-link engine (:func:`verify.bnb.bound_basis`) on the spec's box, the parameter box scaled by ``scale``.
+
+    The scaled radii are rounded up, so the box bounded contains the real scaled box. ``stop(uppers)`` ends the
+    refinement early (decide, then tighten: the margin's probes stop once they are decided).
+    """
+    import dataclasses
+
+    from .chain import inertia_basis  # the producer's model of the spec's arm
+
+    basis = inertia_basis(spec.arm, spec.uncertainty)
+    if scale != 1.0:
+        basis = dataclasses.replace(basis, pi_radius=np.nextafter(basis.pi_radius * scale, np.inf))
+    q = np.asarray(spec.uncertainty.q, dtype=float)
+    settings = spec.bounds
+    return bound_basis(basis, q[:, 0], q[:, 1], rel_tol=rel_tol, max_boxes=settings.max_boxes, progress=progress,
+                       stop=stop)

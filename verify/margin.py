@@ -35,10 +35,10 @@ def _is_m(B, tau: float) -> bool:
 
 def probe(spec: Spec, formulation: str, scale: float) -> str:
     """``certified``, ``refuted`` or ``undecided`` for the box scaled by ``scale`` (see the module docstring)."""
-    from .pipeline import chain_bounds  # the engine; imported here so that the module stays light
+    from .bnb import bound_spec  # the engine; imported here so that the module stays light
 
     name, tau = SOUND_BOUND[formulation], safe_tau(spec)
-    result = chain_bounds(spec, scale=scale, stop=lambda U: _is_m(U[name], 1.0) and _is_m(U[name], tau))
+    result = bound_spec(spec, scale=scale, stop=lambda U: _is_m(U[name], 1.0) and _is_m(U[name], tau))
     upper = result.bounds[name].upper
     if _is_m(upper, 1.0) and _is_m(upper, tau):
         return "certified"

@@ -10,7 +10,7 @@ from .certificate import SCHEMA_VERSION, seal, software_versions
 from .paper import PAPER_Q2_FOR_M_O
 from .spec import Spec, SpecError, paper_class_violation, spec_sha256, spec_to_dict
 
-__all__ = ["PAPER_Q2_FOR_M_O", "assemble", "certify", "certify_chain", "chain_bounds", "paper_bounds"]
+__all__ = ["PAPER_Q2_FOR_M_O", "assemble", "certify", "certify_chain", "paper_bounds"]
 
 
 def paper_bounds(spec: Spec, rel_tol: float | None = None) -> dict:
@@ -74,29 +74,6 @@ def certify(
     return assemble(spec, bounds, paper, mu)
 
 
-def chain_bounds(spec: Spec, rel_tol: float | None = None, scale: float = 1.0,
-                 progress: Callable[[str], None] | None = None, stop: Callable | None = None):
-    """The n-link engine (:func:`verify.bnb.bound_basis`) on the spec's box, the parameter box scaled by ``scale``.
-
-    The scaled radii are rounded up, so the box bounded contains the real scaled box. ``stop(uppers)`` ends the
-    refinement early (decide, then tighten: the margin's probes stop once they are decided).
-    """
-    import dataclasses
-
-    import numpy as np
-
-    from .bnb import bound_basis
-    from .chain import inertia_basis
-
-    basis = inertia_basis(spec.arm, spec.uncertainty)
-    if scale != 1.0:
-        basis = dataclasses.replace(basis, pi_radius=np.nextafter(basis.pi_radius * scale, np.inf))
-    q = np.asarray(spec.uncertainty.q, dtype=float)
-    settings = spec.bounds
-    return bound_basis(basis, q[:, 0], q[:, 1], rel_tol=rel_tol, max_boxes=settings.max_boxes, progress=progress,
-                       stop=stop)
-
-
 def certify_chain(
     spec: Spec,
     *,
@@ -114,6 +91,7 @@ def certify_chain(
     import numpy as np
 
     from . import margin
+    from .bnb import bound_spec
     from .bounds import BoundsError
     from .chain import inertia_basis
 
@@ -122,7 +100,7 @@ def certify_chain(
                         "for the paper's two-link arm only (use product or separated, or leave it out)")
     say = progress or (lambda _msg: None)
     say("worst-case bounds over the box (n-link engine)")
-    result = chain_bounds(spec, rel_tol=rel_tol, progress=lambda m: say(f"bounds: {m}"))
+    result = bound_spec(spec, rel_tol=rel_tol, progress=lambda m: say(f"bounds: {m}"))
     infinite = [name for name, b in result.bounds.items() if not np.all(np.isfinite(b.upper))]
     if infinite:  # as the two-link engine: nothing sound to write
         raise BoundsError(f"n-link engine: {', '.join(infinite)} not bounded on every box within max_boxes = "
