@@ -132,6 +132,14 @@ def _flat(values: dict[str, np.ndarray]) -> np.ndarray:
     return np.concatenate([values[k].reshape(values[k].shape[:-2] + (-1,)) for k in QUANTITIES], axis=-1)
 
 
+def _witness_radius(basis) -> np.ndarray:
+    """Where witnesses may go: the radius one ulp inwards. The stored radius is c·π rounded outwards (at most one
+    ulp above the real c·π), so a witness at ±radius could lie just outside the real box, which a checker
+    rejects (a lower bound must be attained in the real box)."""
+    r = np.asarray(basis.pi_radius, dtype=float)
+    return np.where(r > 0, np.nextafter(r, 0.0), 0.0)
+
+
 class _Witnesses:
     """Best points found so far per entry, with their float values."""
 
@@ -162,7 +170,7 @@ class _Witnesses:
     def candidates(self, q: np.ndarray, plo: np.ndarray, phi: np.ndarray) -> None:
         """Offer, at each q (N, d), the sub-box centre and the first-order worst vertices of the whole box."""
         basis = self.basis
-        dpi_max = np.asarray(basis.pi_radius, dtype=float)
+        dpi_max = _witness_radius(basis)
         Yq = basis_values(basis, q)  # (N, p, n, n)
         c = np.clip(0.5 * plo + 0.5 * phi, -dpi_max, dpi_max)
         self.offer(q, c, Yq)
@@ -221,7 +229,7 @@ class _Witnesses:
             reached.append(z)
         if reached:
             pts = np.array(reached)
-            dpi_max = np.asarray(basis.pi_radius, dtype=float)
+            dpi_max = _witness_radius(basis)
             self.candidates(pts, np.broadcast_to(-dpi_max, (len(pts), dpi_max.size)),
                             np.broadcast_to(dpi_max, (len(pts), dpi_max.size)))
 

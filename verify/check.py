@@ -284,8 +284,8 @@ def _paper_B(doc, arm: PointMassArm, real_box, r: _Report):
     return B
 
 
-def _check_xi(doc, arm: PointMassArm, real_box, r: _Report) -> dict[str, bool | None]:
-    xi, bounds = doc["xi"], doc["bounds"]
+def _check_tau(doc, r: _Report) -> None:
+    """tanh(slope·δ) − 2⁻⁴⁸ ≤ τ ≤ tanh(slope·δ) rigorously, and the boundary layer δ is the spec's."""
     tau = doc["gains"]["tau"]
     ctl = doc["spec"]["controller"]
     delta = ctl["boundary_layer"] if ctl["boundary_layer"] is not None else 3.0 / ctl["tanh_slope"]
@@ -295,6 +295,12 @@ def _check_xi(doc, arm: PointMassArm, real_box, r: _Report) -> dict[str, bool | 
     r.require(arb(tau) >= t - arb(2.0**-48), f"gains.tau = {tau!r} is below tanh(slope * boundary_layer) "
                                              "by more than rounding")
     r.require(doc["gains"]["boundary_layer"] == delta, "gains.boundary_layer is not the spec's boundary layer")
+
+
+def _check_xi(doc, arm: PointMassArm, real_box, r: _Report) -> dict[str, bool | None]:
+    xi, bounds = doc["xi"], doc["bounds"]
+    tau = doc["gains"]["tau"]
+    _check_tau(doc, r)
     paper_B = _paper_B(doc, arm, real_box, r)
     holds = {}
     for f in FORMULATIONS:
@@ -320,12 +326,12 @@ def _check_xi(doc, arm: PointMassArm, real_box, r: _Report) -> dict[str, bool | 
 
 
 def _check_gains(doc, holds, r: _Report) -> None:
-    g, xi = doc["gains"], doc["xi"]
+    g = doc["gains"]
     spec = doc["spec"]
     r.require(g["M_inv_upper"] == doc["bounds"]["M_inv"]["upper"], "gains.M_inv_upper is not bounds.M_inv.upper")
     r.require(g["c2"] == spec["uncertainty"]["mass"][1], "gains.c2 is not the spec's c2")
     r.require(g["slope"] == spec["controller"]["tanh_slope"], "gains.slope is not the spec's tanh_slope")
-    decided_by = next((f for f in ("product", "separated") if holds[f] is True and holds[f + ".tau"] is True), None)
+    decided_by = _decided_by(holds)
     r.require(g["decided_by"] == decided_by, f"gains.decided_by = {g['decided_by']!r}: the numbers decide "
                                              f"{decided_by!r}")
     chosen = spec["controller"]["formulation"]
@@ -336,7 +342,18 @@ def _check_gains(doc, holds, r: _Report) -> None:
         _check_table1(doc, g, r)
     else:
         r.require(chosen != "table1", "gains.formulations.table1: missing, but the spec's controller uses it")
-    for f in FORMULATIONS:
+    _check_gain_entries(doc, holds, r, FORMULATIONS)
+
+
+def _decided_by(holds) -> str | None:
+    """The formulation that certifies (product first): both I − B and τI − B nonsingular M-matrices."""
+    return next((f for f in ("product", "separated") if holds[f] is True and holds[f + ".tau"] is True), None)
+
+
+def _check_gain_entries(doc, holds, r: _Report, formulations) -> None:
+    """gains.formulations.<f>: τI − B as in xi, feasible iff its M-test holds, and then its exact inverse."""
+    g, xi = doc["gains"], doc["xi"]
+    for f in formulations:
         gf, where = g["formulations"][f], f"gains.formulations.{f}"
         r.require(gf["matrix"] == xi[f]["tau"]["matrix"], f"{where}.matrix is not xi.{f}.tau.matrix")
         feasible = holds[f + ".tau"] is True
@@ -590,6 +607,10 @@ def _max_uncertainty_note(counts: dict[str, int] | None, rederived: bool) -> str
 
 def examine(doc: Any, bounds_at=None, paper_at=None) -> tuple[list[str], dict[str, int] | None]:
     """(failures, maximal-uncertainty counts) of a loaded certificate; see :func:`check_certificate`."""
+    if isinstance(doc, dict) and doc.get("model") == "chain":
+        from . import checkchain
+
+        return checkchain.examine(doc)[0], None
     errors = schema_errors(doc)
     if errors:
         return errors, None
@@ -706,6 +727,35 @@ def _parser():
     return parser
 
 
+def _chain_answer(path: str, doc: dict, again: bool) -> tuple[dict, int]:
+    """The answer for an n-link certificate: re-proved from its partition by :mod:`verify.checkchain`."""
+    from . import checkchain  # the chain re-proof (imports this module's helpers)
+
+    info: dict = {}
+    try:
+        failures, info = checkchain.examine(doc)
+        if not failures and again:
+            failures = checkchain.rederive(doc)
+    except (KeyError, TypeError, ValueError, IndexError, ZeroDivisionError, OverflowError, RecursionError) as exc:
+        failures = [f"malformed certificate: {type(exc).__name__}: {exc}"]
+    if failures:
+        answer = _answer("invalid", path, failures, doc)
+        answer["reproof"] = info
+        return answer, 1
+    checked = ["schema", "hash", "box", "partition covers the box (exact)",
+               f"upper bounds re-proved in arb on {info['boxes']} boxes ({info['bisected']} bisected further)",
+               "witnesses (arb)", "exact xi algebra", "gains", "verdict"]
+    not_checked = ["max_uncertainty (the engine's margins at other scales of the box)"]
+    if again:
+        checked.append("bounds re-derived (the producer's engine)")
+    line = (f"valid: {path}: verdict {doc['verdict']}, sha256 {doc['sha256'][:16]}...; checked: hash, box, exact "
+            f"xi algebra, witnesses (arb); {checkchain.summary(info)}"
+            + ("; bounds re-derived" if again else "") + "; max_uncertainty not re-checked")
+    answer = _answer("valid", path, [], doc, line, checked, not_checked)
+    answer["reproof"] = info
+    return answer, 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """CLI: ``python -m verify.check CERT.json [--rederive] [--json]``; exit 0 valid, 1 invalid, 2 unreadable."""
     args = _parser().parse_args(argv)
@@ -728,6 +778,8 @@ def main(argv: list[str] | None = None) -> int:
     except JSONReadError as exc:
         reason = str(exc)
         return say(_answer("unreadable", path, [reason], line=f"unreadable: {reason}"), 2)
+    if isinstance(doc, dict) and doc.get("model") == "chain":
+        return say(*_chain_answer(path, doc, again))
     counts = None
     try:
         failures, counts = examine(doc)

@@ -1,0 +1,502 @@
+"""Independent re-proof of an n-link (``"model": "chain"``) certificate from the proof it carries.
+
+Called by ``python -m verify.check CERT`` for chain certificates. Nothing here uses the code that wrote the
+certificate: the arm is evaluated by :mod:`verify.armball` (forward kinematics and Jacobians by hand, python-flint
+``arb`` balls), the decisions by :mod:`verify.exact`. Checked:
+
+* schema, ``sha256``, ``spec_sha256`` (as for two links);
+* the box: ``box.q`` is the spec's q ranges; ``box.parameters`` names exactly the inertial parameters that are
+  uncertain or nonzero, at their nominal values, with radii that enclose c_k·π_k (rounded outwards, a few ulp);
+* **coverage** of the real box Q × Π by ``proof.partition``, decided exactly (:func:`covers`);
+* **every upper bound re-proved**: on every box of the partition the checker's own enclosure of each entry of
+  each of the four matrices is ≤ the certificate's upper (and the box's stored upper ≤ the certificate's
+  upper). An enclosure is the smaller of the direct ball evaluation and a mean-value form
+  F(z_c) + Σ_v ∂F/∂z_v(Z)·(Z_v − z_c,v) over z = (q_2..q_n, δπ); where it is too loose, the checker bisects
+  that box itself (bounded: :data:`MAX_DEPTH`, :data:`BOX_BUDGET`), and an entry it cannot prove on some piece
+  is *not re-proved* (a failure);
+* witnesses: inside the real box, lower ≤ |value at the witness| ≤ upper in arb, gap = upper − lower;
+* ξ of both sound formulations, τ, gains and verdict: exact, as for two links (:mod:`verify.check`).
+
+Why the target is the certificate's upper and not each box's stored upper: soundness of the certificate needs
+sup_box |F| ≤ upper on every box, nothing more; the producer's per-box enclosures are tighter than a second,
+independent method needs to be away from the maximiser, and requiring the checker to match each of them
+would make it repeat the producer's method. The stored box uppers are still checked to be ≤ the certificate's.
+
+Not checked: ``max_uncertainty`` (margins are the engine's answers at other scales of the box; ``--rederive``
+re-runs the engine at scale 1 only) and ``proof.partition.rho`` (not needed: the enclosures here prove
+invertibility themselves).
+"""
+
+from __future__ import annotations
+
+import time
+from fractions import Fraction
+
+import numpy as np
+from flint import arb, arb_mat, ctx
+
+from .armball import ChainArm
+from .certificate import certificate_hash
+from .check import (
+    MATRIX_BOUNDS,
+    SOUND_BOUND,
+    _check_gain_entries,
+    _check_m,
+    _check_tau,
+    _decided_by,
+    _expected_verdict,
+    _Report,
+    _spec_hash,
+    _value_check,
+)
+from .exact import exact_float, shifted_identity_minus, symmetric_pd_test
+from .schema import schema_errors
+
+__all__ = ["BoxEvaluator", "covers", "examine", "reprove", "summary"]
+
+PRECISION_BITS = 96
+CHAIN_FORMULATIONS = ("separated", "product")
+#: the checker's own bisection of one partition box: at most this depth and this many sub-boxes evaluated
+MAX_DEPTH = 12
+BOX_BUDGET = 256
+SMOOTH = ("M_inv", "delta_G", "delta_G_M_o")  # the fourth, |ΔG|·|Mo|, is a product of enclosures
+
+
+def _ball(lo: float, hi: float) -> arb:
+    """A ball containing the real interval [lo, hi]."""
+    return arb(lo).union(arb(hi))
+
+
+def _abs_mat(A: arb_mat, n: int) -> list[list[arb]]:
+    return [[abs(A[i, j]) for j in range(n)] for i in range(n)]
+
+
+class BoxEvaluator:
+    """The four matrices of the certificate over boxes of (q_2..q_n, δπ), from :class:`ChainArm`.
+
+    ``kept`` are the indices (into :attr:`ChainArm.names`) of the certificate's parameters; the others are zero
+    and exact and do not enter.
+    """
+
+    def __init__(self, arm: ChainArm, kept: list[int]):
+        self.arm, self.n, self.kept = arm, arm.n, kept
+        self.pi0 = [arm.nominal[k] for k in kept]
+
+    def _basis(self, q, derivatives=False):
+        Y, dY = self.arm.basis(q, derivatives)
+        return [Y[k] for k in self.kept], [[row[k] for k in self.kept] for row in dY]
+
+    def point(self, q, dpi) -> dict[str, arb_mat]:
+        """All four matrices and Mo at one point (or directly over balls) q_2..q_n, δπ."""
+        n = self.n
+        Y, _ = self._basis(q)
+        Mo = _sum(self.pi0, Y, n)
+        dM = _sum(dpi, Y, n)
+        Minv = (Mo + dM).inv()
+        G = Mo.inv()
+        DGMo = -(Minv * dM)  # ΔG·Mo = (M⁻¹ − Mo⁻¹)Mo = −M⁻¹δM: one product, no cancellation of two balls
+        DG = DGMo * G
+        absDG = arb_mat(_abs_mat(DG, n))
+        absMo = arb_mat(_abs_mat(Mo, n))
+        return {"M_o": Mo, "M_inv": Minv, "delta_G": DG, "delta_G_M_o": DGMo, "abs_delta_G_abs_M_o": absDG * absMo}
+
+    def uppers(self, qlo, qhi, plo, phi, targets=None):
+        """Upper bounds (exact arbs) of every |entry| over the box, and a split score per variable.
+
+        Returns None when the box's M cannot be proved invertible. With ``targets`` {name: n×n floats}, the
+        mean-value form is skipped when the direct evaluation already proves every entry ≤ its target.
+        """
+        n = self.n
+        Q = [_ball(a, b) for a, b in zip(qlo, qhi, strict=True)]
+        P = [_ball(a, b) for a, b in zip(plo, phi, strict=True)]
+        try:
+            direct = self.point(Q, P)
+        except ZeroDivisionError:
+            direct = None
+        up = None if direct is None else _uppers_of(direct, n)
+        if up is not None and targets is not None and not _failing(up, targets, n):
+            return up, None
+        qc, pc = [b.mid() for b in Q], [b.mid() for b in P]
+        dz = [b - c for b, c in zip(Q + P, qc + pc, strict=True)]  # balls around 0 containing Z − z_c
+        try:
+            centre = self.point(qc, pc)
+            Y, dY = self._basis(Q, derivatives=True)
+            Mo = _sum(self.pi0, Y, n)
+            dM = _sum(P, Y, n)
+            Minv = (Mo + dM).inv()
+            G = Mo.inv()
+        except ZeroDivisionError:
+            return (up, None) if up is not None else None
+        DG = -(Minv * dM) * G
+        # ∂/∂q_v: ∂M = Σ π_k ∂Y_k, ∂M⁻¹ = −M⁻¹ ∂M M⁻¹, ∂G = −G ∂Mo G, ΔG = M⁻¹ − G, ΔG·Mo
+        # ∂/∂δπ_k: ∂M⁻¹ = ∂ΔG = −M⁻¹ Y_k M⁻¹, ∂(ΔG·Mo) = −M⁻¹ Y_k M⁻¹ Mo (Mo does not depend on δπ)
+        derivs = {name: [] for name in (*SMOOTH, "M_o")}
+        for v in range(len(Q)):
+            Moq = _sum(self.pi0, dY[v], n)
+            Mq = Moq + _sum(P, dY[v], n)
+            dMinv = -(Minv * Mq * Minv)
+            dDG = dMinv + G * Moq * G
+            derivs["M_inv"].append(dMinv)
+            derivs["delta_G"].append(dDG)
+            derivs["delta_G_M_o"].append(dDG * Mo + DG * Moq)
+            derivs["M_o"].append(Moq)
+        for k in range(len(P)):
+            T = -(Minv * Y[k] * Minv)
+            derivs["M_inv"].append(T)
+            derivs["delta_G"].append(T)
+            derivs["delta_G_M_o"].append(T * Mo)
+        mv = {}
+        for name in (*SMOOTH, "M_o"):
+            A = centre[name]
+            for D, h in zip(derivs[name], dz, strict=False):
+                A = A + D * h
+            mv[name] = A
+        absDG = [[_min(_upper(mv["delta_G"][i, j]), None if direct is None else _upper(direct["delta_G"][i, j]))
+                  for j in range(n)] for i in range(n)]
+        absMo = [[_min(_upper(mv["M_o"][i, j]), None if direct is None else _upper(direct["M_o"][i, j]))
+                  for j in range(n)] for i in range(n)]
+        out = {}
+        for name in SMOOTH:
+            out[name] = [[_min(_upper(mv[name][i, j]), None if up is None else up[name][i][j])
+                          for j in range(n)] for i in range(n)]
+        prod = [[sum((absDG[i][k] * absMo[k][j] for k in range(n)), arb(0)).abs_upper() for j in range(n)]
+                for i in range(n)]
+        out["abs_delta_G_abs_M_o"] = [[_min(prod[i][j], None if up is None else up["abs_delta_G_abs_M_o"][i][j])
+                                       for j in range(n)] for i in range(n)]
+        # split score of each variable: its share of the mean-value widths of the smooth entries
+        score = []
+        for v, h in enumerate(dz):
+            s = 0.0
+            for name in SMOOTH:
+                D = derivs[name][v] * h
+                s += sum(float(_upper(D[i, j])) for i in range(n) for j in range(n))
+            score.append(s)
+        return out, score
+
+
+def _sum(coef, mats, n: int) -> arb_mat:
+    out = arb_mat(n, n)
+    for c, A in zip(coef, mats, strict=True):
+        out = out + A * arb(c)
+    return out
+
+
+def _upper(x: arb) -> arb:
+    return x.abs_upper() if x.is_finite() else arb("inf")
+
+
+def _min(a: arb, b: arb | None) -> arb:
+    if b is None:
+        return a
+    return a if a <= b else b
+
+
+def _uppers_of(vals: dict[str, arb_mat], n: int) -> dict[str, list[list[arb]]]:
+    return {name: [[_upper(vals[name][i, j]) for j in range(n)] for i in range(n)] for name in MATRIX_BOUNDS}
+
+
+def _failing(up, targets, n: int) -> list[tuple[str, int, int]]:
+    return [(name, i, j) for name in MATRIX_BOUNDS for i in range(n) for j in range(n)
+            if not up[name][i][j] <= arb(targets[name][i][j])]
+
+
+# --------------------------------------------------------------------------------------------------------------
+# coverage
+# --------------------------------------------------------------------------------------------------------------
+def covers(lo: np.ndarray, hi: np.ndarray, root_lo: np.ndarray, root_hi: np.ndarray) -> tuple[bool, str]:
+    """Exactly decide that the boxes [lo_b, hi_b] (B, D) cover the region [root_lo, root_hi], as a binary
+    partition: (True, "") when proved, else (False, where it fails).
+
+    The engine only ever replaces a box by its two halves, so its boxes form a binary space partition: some
+    plane x_d = s has every box on one side (hi_d ≤ s or lo_d ≥ s). Recursively, a region is covered when such
+    a plane splits it with the left boxes covering the left part and the right ones the right part, or when it
+    is one box that contains it. Success proves coverage (float comparisons are exact; boxes may overlap or
+    stick out of the region, which soundness allows). A plane is found by sorting the boxes by lo_d and taking
+    the first s = lo_d where every box before it ends at or below s: O(B log B) per level. Cheaper and exact,
+    unlike an exact volume sum with pairwise disjointness, which costs O(B²) pairs (4·10⁸ at 20000 boxes).
+    """
+    stack = [(np.arange(lo.shape[0]), root_lo.copy(), root_hi.copy())]
+    while stack:
+        idx, rlo, rhi = stack.pop()
+        if idx.size == 0:
+            return False, f"no box covers the region {list(zip(rlo.tolist(), rhi.tolist()))}"
+        if np.any(lo[idx].min(axis=0) > rlo) or np.any(hi[idx].max(axis=0) < rhi):
+            return False, f"the boxes do not reach the edges of the region {list(zip(rlo.tolist(), rhi.tolist()))}"
+        if idx.size == 1:
+            continue  # the one box reaches every edge of the region: it contains it
+        found = False
+        for d in range(lo.shape[1]):
+            order = idx[np.argsort(lo[idx, d], kind="stable")]
+            l_s, h_s = lo[order, d], hi[order, d]
+            prefix = np.maximum.accumulate(h_s)
+            # t: first index of a run of equal lo; everything before ends at or below s = lo[t]
+            t = np.flatnonzero((l_s[1:] > l_s[:-1]) & (prefix[:-1] <= l_s[1:]) & (l_s[1:] > rlo[d])
+                               & (l_s[1:] < rhi[d]))
+            if t.size:
+                t0 = int(t[0]) + 1
+                s = l_s[t0]
+                left_hi, right_lo = rhi.copy(), rlo.copy()
+                left_hi[d], right_lo[d] = s, s
+                stack.append((order[:t0], rlo, left_hi))
+                stack.append((order[t0:], right_lo, rhi))
+                found = True
+                break
+        if not found:
+            return False, (f"{idx.size} boxes in the region {list(zip(rlo.tolist(), rhi.tolist()))} admit no "
+                           "splitting plane: not a binary partition of it")
+    return True, ""
+
+
+# --------------------------------------------------------------------------------------------------------------
+# the re-proof
+# --------------------------------------------------------------------------------------------------------------
+def reprove(ev: BoxEvaluator, boxes: list[tuple], targets: dict, max_depth: int = MAX_DEPTH,
+            box_budget: int = BOX_BUDGET) -> dict:
+    """Prove every entry's upper ``targets[name][i][j]`` on every box (qlo, qhi, plo, phi).
+
+    Returns ``unproved`` {(name, i, j): first box index}, ``evaluations`` (boxes enclosed, own sub-boxes
+    included), ``bisected`` (partition boxes the checker had to split), ``seconds``.
+    """
+    t0 = time.perf_counter()
+    n = ev.n
+    unproved: dict[tuple[str, int, int], int] = {}
+    evaluations = bisected = 0
+    for b, box in enumerate(boxes):
+        stack = [(box, None, 0)]
+        used, split = 0, False
+        while stack:
+            (qlo, qhi, plo, phi), entries, depth = stack.pop()
+            res = ev.uppers(qlo, qhi, plo, phi, targets)
+            used += 1
+            if res is None:
+                failed = entries if entries is not None else [(m, i, j) for m in MATRIX_BOUNDS for i in range(n)
+                                                             for j in range(n)]
+                score = None
+            else:
+                up, score = res
+                failed = [e for e in _failing(up, targets, n) if entries is None or e in entries]
+            if not failed:
+                continue
+            width = [h - lo_ for lo_, h in zip([*qlo, *plo], [*qhi, *phi], strict=True)]
+            if depth >= max_depth or used + 2 > box_budget:
+                for e in failed:
+                    unproved.setdefault(e, b)
+                continue
+            split = True
+            if score is None or not any(s > 0 for s in score):
+                score = [w / np.pi for w in width[:len(qlo)]] + [0.0] * len(plo)
+            v = int(np.argmax(score))
+            lo_all, hi_all = [*qlo, *plo], [*qhi, *phi]
+            cut = lo_all[v] + 0.5 * (hi_all[v] - lo_all[v])
+            if not lo_all[v] < cut < hi_all[v]:  # no float strictly inside: cannot split further
+                for e in failed:
+                    unproved.setdefault(e, b)
+                continue
+            a_hi, b_lo = list(hi_all), list(lo_all)
+            a_hi[v], b_lo[v] = cut, cut
+            d = len(qlo)
+            stack.append(((lo_all[:d], a_hi[:d], lo_all[d:], a_hi[d:]), failed, depth + 1))
+            stack.append(((b_lo[:d], hi_all[:d], b_lo[d:], hi_all[d:]), failed, depth + 1))
+        evaluations += used
+        bisected += split
+    return {"unproved": unproved, "evaluations": evaluations, "bisected": bisected,
+            "seconds": time.perf_counter() - t0}
+
+
+# --------------------------------------------------------------------------------------------------------------
+# the certificate
+# --------------------------------------------------------------------------------------------------------------
+def _real_box(doc, arm: ChainArm, r: _Report):
+    """(q ranges, kept parameter indices, real half-widths c_k·π_k) after checking the stored box encloses them."""
+    spec, box = doc["spec"], doc["box"]
+    unc = spec["uncertainty"]
+    n = arm.n
+    q_spec = [unc["q2"]] if "q2" in unc else unc["q"]
+    r.require(len(q_spec) == n - 1 and box["q"] == [list(map(float, v)) for v in q_spec],
+              f"box.q = {box['q']} is not the spec's q ranges {q_spec}")
+    rel = [*unc["mass"], *unc.get("inertia", [0.0] * n), unc.get("payload", 0.0)]
+    par = box["parameters"]
+    kept = [k for k in range(2 * n + 1) if arm.nominal[k] != 0 or rel[k] != 0]
+    names = [arm.names[k] for k in kept]
+    r.require(par["names"] == names, f"box.parameters.names = {par['names']} is not the uncertain or nonzero "
+                                     f"parameters {names}")
+    r.require(len(par["nominal"]) == len(names) and len(par["radius"]) == len(names),
+              "box.parameters: nominal and radius need one value per name")
+    half = []
+    for pos, k in enumerate(kept):
+        h = Fraction(rel[k]) * Fraction(arm.nominal[k])
+        half.append(h)
+        if pos >= len(par["radius"]):
+            continue
+        nom, rad = par["nominal"][pos], Fraction(par["radius"][pos])
+        r.require(nom == arm.nominal[k], f"box.parameters.nominal[{pos}] = {nom!r} is not the spec's "
+                                         f"{arm.names[k]} = {arm.nominal[k]!r}")
+        r.require(rad >= h and rad - h <= h * Fraction(1, 2**48),
+                  f"box.parameters.radius[{pos}] = {par['radius'][pos]!r} is not c*{arm.names[k]} = {float(h)!r} "
+                  "rounded outwards")
+    return [tuple(map(Fraction, v)) for v in q_spec], kept, half
+
+
+def _in_real_box(w, q_real, half) -> bool:
+    if len(w) != len(q_real) + len(half):
+        return False
+    x = [Fraction(float(v)) for v in w]
+    return (all(lo <= v <= hi for v, (lo, hi) in zip(x, q_real, strict=False))
+            and all(-h <= v <= h for v, h in zip(x[len(q_real):], half, strict=True)))
+
+
+def _check_bounds(doc, ev: BoxEvaluator, q_real, half, r: _Report) -> None:
+    n, d = ev.n, len(q_real)
+    for name in MATRIX_BOUNDS:
+        b = doc["bounds"][name]
+        shape_ok = all(len(b[key]) == n and all(len(row) == n for row in b[key])
+                       for key in ("upper", "lower", "gap", "witness", "status"))
+        if not r.require(shape_ok, f"bounds.{name}: expected {n}x{n} matrices"):
+            continue
+        for i in range(n):
+            for j in range(n):
+                where = f"bounds.{name}[{i}][{j}]"
+                up, lo, w = b["upper"][i][j], b["lower"][i][j], b["witness"][i][j]
+                r.require(0 <= lo <= up, f"{where}: need 0 <= lower <= upper, got {lo!r}, {up!r}")
+                r.require(b["gap"][i][j] == up - lo, f"{where}: gap {b['gap'][i][j]!r} != upper - lower")
+                if r.require(_in_real_box(w, q_real, half), f"{where}: witness {w} outside the box"):
+                    ctx.prec = PRECISION_BITS
+                    vals = ev.point([arb(float(v)) for v in w[:d]], [arb(float(v)) for v in w[d:]])
+                    _value_check(r, where, up, lo, vals[name][i, j], b["status"][i][j])
+
+
+def _partition(doc, n: int, p: int, r: _Report):
+    """The stored boxes as float arrays (B, n−1) ×2, (B, p) ×2 and the box uppers, or None when malformed."""
+    part = doc["proof"]["partition"]
+    try:
+        q = np.asarray(part["q"], dtype=float)
+        pi = np.asarray(part["delta_pi"], dtype=float)
+        upper = {name: np.asarray(part["upper"][name], dtype=float) for name in MATRIX_BOUNDS}
+    except (ValueError, KeyError) as exc:
+        r.require(False, f"proof.partition: malformed ({exc})")
+        return None
+    B = q.shape[0] if q.ndim == 3 else -1
+    ok = (q.shape == (B, n - 1, 2) and pi.shape == (B, p, 2) and B > 0
+          and all(u.shape == (B, n, n) for u in upper.values()))
+    if not r.require(ok, f"proof.partition: expected q (B, {n - 1}, 2), delta_pi (B, {p}, 2), upper (B, {n}, {n})"):
+        return None
+    finite = np.all(np.isfinite(q)) and np.all(np.isfinite(pi)) and np.all(q[..., 0] <= q[..., 1]) \
+        and np.all(pi[..., 0] <= pi[..., 1])
+    if not r.require(bool(finite), "proof.partition: every box needs finite lo <= hi"):
+        return None
+    r.require(doc["proof"].get("boxes") == B, f"proof.boxes = {doc['proof'].get('boxes')!r} is not the "
+                                              f"{B} boxes stored")
+    return q, pi, upper
+
+
+def _check_xi_gains(doc, r: _Report) -> dict:
+    """ξ, τ, the gains and their consistency for the sound formulations; the holds of each M-matrix test."""
+    xi, bounds, g = doc["xi"], doc["bounds"], doc["gains"]
+    tau = g["tau"]
+    _check_tau(doc, r)
+    holds = {}
+    for f in CHAIN_FORMULATIONS:
+        e, where = xi[f], f"xi.{f}"
+        B = e["B"]
+        r.require(B == bounds[SOUND_BOUND[f]]["upper"], f"{where}.B is not bounds.{SOUND_BOUND[f]}.upper")
+        r.require(e["matrix"] == exact_float(shifted_identity_minus(B)), f"{where}.matrix is not I - B")
+        r.require(e["tau"]["value"] == tau, f"{where}.tau.value != gains.tau")
+        r.require(e["tau"]["matrix"] == exact_float(shifted_identity_minus(B, tau)),
+                  f"{where}.tau.matrix is not tau I - B")
+        holds[f] = _check_m(r, f"{where}.m_matrix", e["m_matrix"], B, 1.0)
+        holds[f + ".tau"] = _check_m(r, f"{where}.tau.m_matrix", e["tau"]["m_matrix"], B, tau)
+        pd, _ = symmetric_pd_test(shifted_identity_minus(B))
+        r.require(e["symmetric_pd"]["holds"] == pd, f"{where}.symmetric_pd.holds should be {pd}")
+    r.require(g["M_inv_upper"] == bounds["M_inv"]["upper"], "gains.M_inv_upper is not bounds.M_inv.upper")
+    r.require(g["slope"] == doc["spec"]["controller"]["tanh_slope"], "gains.slope is not the spec's tanh_slope")
+    decided_by = _decided_by(holds)
+    r.require(g["decided_by"] == decided_by, f"gains.decided_by = {g['decided_by']!r}: the numbers decide "
+                                             f"{decided_by!r}")
+    chosen = doc["spec"]["controller"]["formulation"]
+    expected = chosen if chosen is not None else decided_by
+    r.require(g["default_formulation"] == expected, f"gains.default_formulation = {g['default_formulation']!r}: "
+                                                    f"should be {expected!r} (the spec's choice, else decided_by)")
+    _check_gain_entries(doc, holds, r, CHAIN_FORMULATIONS)
+    return holds
+
+
+def examine(doc) -> tuple[list[str], dict]:
+    """(failures, what was re-proved) of a loaded chain certificate."""
+    info: dict = {"boxes": 0, "evaluations": 0, "bisected": 0, "seconds": 0.0, "reproved": 0, "entries": 0}
+    errors = schema_errors(doc)
+    if errors:
+        return errors, info
+    ctx.prec = PRECISION_BITS
+    r = _Report()
+    r.require(doc["sha256"] == certificate_hash(doc), "sha256 does not match the content (edited by hand?)")
+    r.require(doc["spec_sha256"] == _spec_hash(doc["spec"]), "spec_sha256 does not match the spec")
+    arm = ChainArm.from_spec(doc["spec"])
+    n = arm.n
+    q_real, kept, half = _real_box(doc, arm, r)
+    if r.failures:
+        return r.failures, info
+    ev = BoxEvaluator(arm, kept)
+    _check_bounds(doc, ev, q_real, half, r)
+    holds = _check_xi_gains(doc, r)
+    expected = _expected_verdict(doc, holds)
+    r.require(doc["verdict"] == expected, f"verdict {doc['verdict']!r} does not follow from the numbers "
+                                          f"(expected {expected!r})")
+    stored = _partition(doc, n, len(kept), r)
+    if stored is None:
+        return r.failures, info
+    q, pi, box_upper = stored
+    targets = {name: doc["bounds"][name]["upper"] for name in MATRIX_BOUNDS}
+    for name in MATRIX_BOUNDS:
+        over = np.argwhere(box_upper[name] > np.asarray(targets[name], dtype=float)[None])
+        r.require(over.size == 0, f"proof.partition.upper.{name}: box {over[0][0] if over.size else ''} stores an "
+                                  f"upper above the certificate's bounds.{name}.upper")
+    # coverage of the real box: the stored root (box.q × ±radius) encloses it (checked above), so it suffices
+    # that the partition covers the stored root
+    radius = np.asarray(doc["box"]["parameters"]["radius"], dtype=float)
+    root_lo = np.concatenate([np.asarray(doc["box"]["q"], dtype=float)[:, 0], -radius])
+    root_hi = np.concatenate([np.asarray(doc["box"]["q"], dtype=float)[:, 1], radius])
+    ok, why = covers(np.concatenate([q[..., 0], pi[..., 0]], axis=1), np.concatenate([q[..., 1], pi[..., 1]], axis=1),
+                     root_lo, root_hi)
+    r.require(ok, f"proof.partition does not cover the box: {why}")
+    info["boxes"] = int(q.shape[0])
+    if not ok:
+        return r.failures, info
+    boxes = [(q[b, :, 0].tolist(), q[b, :, 1].tolist(), pi[b, :, 0].tolist(), pi[b, :, 1].tolist())
+             for b in range(q.shape[0])]
+    res = reprove(ev, boxes, targets)
+    for (name, i, j), b in sorted(res["unproved"].items()):
+        r.require(False, f"bounds.{name}[{i}][{j}]: upper {targets[name][i][j]!r} not re-proved on "
+                         f"proof.partition box {b} (own enclosure above it after bisecting to depth {MAX_DEPTH} "
+                         f"or {BOX_BUDGET} pieces)")
+    info.update(evaluations=res["evaluations"], bisected=res["bisected"], seconds=round(res["seconds"], 3),
+                entries=4 * n * n, reproved=4 * n * n - len(res["unproved"]))
+    return r.failures, info
+
+
+def summary(info: dict) -> str:
+    """What the re-proof did, for the ``valid`` line."""
+    return (f"{info['reproved']} of {info['entries']} upper bounds re-proved in arb on {info['boxes']} partition "
+            f"boxes covering the box (exact binary-partition check); {info['bisected']} boxes bisected further by "
+            f"the checker ({info['evaluations']} enclosures, {info['seconds']:.1f} s)")
+
+
+def rederive(doc) -> list[str]:
+    """``--rederive``: the producer's engine again (:func:`verify.pipeline.chain_bounds`, CasADi); every stored
+    upper must be at least the recomputed one."""
+    from .pipeline import chain_bounds  # the producer: only for this optional check
+    from .spec import SpecError, spec_from_dict
+
+    try:
+        spec = spec_from_dict(doc["spec"])
+    except SpecError as exc:
+        return [f"spec: {exc}"]
+    fresh = chain_bounds(spec)
+    out = []
+    for name, b in fresh.bounds.items():
+        stored, ours = doc["bounds"][name]["upper"], np.asarray(b.upper, dtype=float)
+        for i in range(len(stored)):
+            for j in range(len(stored)):
+                if not stored[i][j] >= ours[i][j]:
+                    out.append(f"rederive: bounds.{name}[{i}][{j}]: stored upper {stored[i][j]!r} is below the "
+                               f"recomputed {float(ours[i][j])!r}")
+    return out
