@@ -29,6 +29,7 @@ invertibility themselves).
 
 from __future__ import annotations
 
+import math
 import time
 from fractions import Fraction
 
@@ -49,7 +50,7 @@ from .check import (
     _spec_hash,
     _value_check,
 )
-from .exact import exact_float, shifted_identity_minus, symmetric_pd_test
+from .exact import exact_float, exact_inverse, m_matrix_test, shifted_identity_minus, symmetric_pd_test
 from .schema import schema_errors
 
 __all__ = ["BoxEvaluator", "covers", "examine", "reprove", "summary"]
@@ -86,16 +87,27 @@ class BoxEvaluator:
         Y, dY = self.arm.basis(q, derivatives)
         return [Y[k] for k in self.kept], [[row[k] for k in self.kept] for row in dY]
 
+    def _core(self, Y, dpi):
+        """Mo, G = Mo⁻¹, M⁻¹, ΔG·Mo, ΔG from Y_k (balls) and δπ (balls), through E = Mo⁻¹δM = Σ_k δπ_k (G Y_k).
+
+        E keeps δM's dependence on each δπ_k as one matrix G Y_k times one ball, so the set of E is far
+        smaller than Mo⁻¹ times the box of matrices δM (whose entries would vary independently, and M = Mo +
+        δM would then contain singular matrices). M = Mo(I + E), so M⁻¹ = (I + E)⁻¹G, ΔG·Mo = −(I + E)⁻¹E and
+        ΔG = ΔG·Mo·G.
+        """
+        n = self.n
+        Mo = _sum(self.pi0, Y, n)
+        G = _inv(Mo)
+        E = _sum(dpi, [G * Yk for Yk in Y], n)
+        R = _inv_near_identity(E, n)
+        DGMo = -(R * E)
+        return Mo, G, R * G, DGMo, DGMo * G
+
     def point(self, q, dpi) -> dict[str, arb_mat]:
         """All four matrices and Mo at one point (or directly over balls) q_2..q_n, δπ."""
         n = self.n
         Y, _ = self._basis(q)
-        Mo = _sum(self.pi0, Y, n)
-        dM = _sum(dpi, Y, n)
-        Minv = (Mo + dM).inv()
-        G = Mo.inv()
-        DGMo = -(Minv * dM)  # ΔG·Mo = (M⁻¹ − Mo⁻¹)Mo = −M⁻¹δM: one product, no cancellation of two balls
-        DG = DGMo * G
+        Mo, _, Minv, DGMo, DG = self._core(Y, dpi)
         absDG = arb_mat(_abs_mat(DG, n))
         absMo = arb_mat(_abs_mat(Mo, n))
         return {"M_o": Mo, "M_inv": Minv, "delta_G": DG, "delta_G_M_o": DGMo, "abs_delta_G_abs_M_o": absDG * absMo}
@@ -109,31 +121,45 @@ class BoxEvaluator:
         n = self.n
         Q = [_ball(a, b) for a, b in zip(qlo, qhi, strict=True)]
         P = [_ball(a, b) for a, b in zip(plo, phi, strict=True)]
-        try:
-            direct = self.point(Q, P)
-        except ZeroDivisionError:
-            direct = None
-        up = None if direct is None else _uppers_of(direct, n)
-        if up is not None and targets is not None and not _failing(up, targets, n):
-            return up, None
+        if targets is not None:  # the plain ball evaluation first: cheap, and enough on most boxes
+            try:
+                up = _uppers_of(self.point(Q, P), n)
+                if not _failing(up, targets, n):
+                    return up, None
+            except ZeroDivisionError:
+                pass
         qc, pc = [b.mid() for b in Q], [b.mid() for b in P]
-        dz = [b - c for b, c in zip(Q + P, qc + pc, strict=True)]  # balls around 0 containing Z − z_c
+        dq = [b - c for b, c in zip(Q, qc, strict=True)]  # balls around 0 containing Q − q_c
+        dp = [b - c for b, c in zip(P, pc, strict=True)]
         try:
             centre = self.point(qc, pc)
+            Yc, _ = self._basis(qc)
             Y, dY = self._basis(Q, derivatives=True)
-            Mo = _sum(self.pi0, Y, n)
-            dM = _sum(P, Y, n)
-            Minv = (Mo + dM).inv()
-            G = Mo.inv()
+            Mo_c = _sum(self.pi0, Yc, n)
+            dMo = [_sum(self.pi0, dY[v], n) for v in range(len(Q))]
+            pi_box = [arb(a) + b for a, b in zip(self.pi0, P, strict=True)]
+            dMq = [_sum(pi_box, dY[v], n) for v in range(len(Q))]
+            # Mo(Q) ⊂ Mo(q_c) + Σ_v ∂Mo/∂q_v(Q)·(Q_v − q_c,v); M(Z) ⊂ M(z_c) + Σ_v ∂M/∂q_v(Z)·(Q_v − q_c,v)
+            # + Σ_k Y_k(q_c)·(Π_k − π_c,k) (M is linear in π): inverted as mean-value sets (:func:`_inv_mv`)
+            G = _inv_mv(Mo_c, list(zip(dMo, dq, strict=True)))
+            Minv = _inv_mv(centre["M_o"] + _sum(pc, Yc, n),
+                           list(zip(dMq, dq, strict=True)) + list(zip(Yc, dp, strict=True)))
         except ZeroDivisionError:
-            return (up, None) if up is not None else None
-        DG = -(Minv * dM) * G
+            return None
+        Mo = _sum(self.pi0, Y, n)
+        DGMo = -(Minv * _sum(P, Y, n))
+        DG = DGMo * G
+        direct = {"M_o": Mo, "M_inv": Minv, "delta_G": DG, "delta_G_M_o": DGMo,
+                  "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG, n)) * arb_mat(_abs_mat(Mo, n))}
+        up = _uppers_of(direct, n)
+        if targets is not None and not _failing(up, targets, n):
+            return up, None
+        dz = dq + dp
         # ∂/∂q_v: ∂M = Σ π_k ∂Y_k, ∂M⁻¹ = −M⁻¹ ∂M M⁻¹, ∂G = −G ∂Mo G, ΔG = M⁻¹ − G, ΔG·Mo
         # ∂/∂δπ_k: ∂M⁻¹ = ∂ΔG = −M⁻¹ Y_k M⁻¹, ∂(ΔG·Mo) = −M⁻¹ Y_k M⁻¹ Mo (Mo does not depend on δπ)
         derivs = {name: [] for name in (*SMOOTH, "M_o")}
         for v in range(len(Q)):
-            Moq = _sum(self.pi0, dY[v], n)
-            Mq = Moq + _sum(P, dY[v], n)
+            Moq, Mq = dMo[v], dMq[v]
             dMinv = -(Minv * Mq * Minv)
             dDG = dMinv + G * Moq * G
             derivs["M_inv"].append(dMinv)
@@ -151,17 +177,17 @@ class BoxEvaluator:
             for D, h in zip(derivs[name], dz, strict=False):
                 A = A + D * h
             mv[name] = A
-        absDG = [[_min(_upper(mv["delta_G"][i, j]), None if direct is None else _upper(direct["delta_G"][i, j]))
+        absDG = [[_min(_upper(mv["delta_G"][i, j]), _upper(direct["delta_G"][i, j]))
                   for j in range(n)] for i in range(n)]
-        absMo = [[_min(_upper(mv["M_o"][i, j]), None if direct is None else _upper(direct["M_o"][i, j]))
+        absMo = [[_min(_upper(mv["M_o"][i, j]), _upper(direct["M_o"][i, j]))
                   for j in range(n)] for i in range(n)]
         out = {}
         for name in SMOOTH:
-            out[name] = [[_min(_upper(mv[name][i, j]), None if up is None else up[name][i][j])
+            out[name] = [[_min(_upper(mv[name][i, j]), up[name][i][j])
                           for j in range(n)] for i in range(n)]
         prod = [[sum((absDG[i][k] * absMo[k][j] for k in range(n)), arb(0)).abs_upper() for j in range(n)]
                 for i in range(n)]
-        out["abs_delta_G_abs_M_o"] = [[_min(prod[i][j], None if up is None else up["abs_delta_G_abs_M_o"][i][j])
+        out["abs_delta_G_abs_M_o"] = [[_min(prod[i][j], up["abs_delta_G_abs_M_o"][i][j])
                                        for j in range(n)] for i in range(n)]
         # split score of each variable: its share of the mean-value widths of the smooth entries
         score = []
@@ -172,6 +198,63 @@ class BoxEvaluator:
                 s += sum(float(_upper(D[i, j])) for i in range(n) for j in range(n))
             score.append(s)
         return out, score
+
+
+def _inv(M: arb_mat) -> arb_mat:
+    """An enclosure of M⁻¹ for every matrix M in the balls (ZeroDivisionError when not all are proved invertible).
+
+    Preconditioned: with a point matrix A ≈ mid(M)⁻¹, M⁻¹ = (A·M)⁻¹·A for every M, and A·M is a ball around
+    I that elimination inverts far more tightly (and for far wider balls) than M itself.
+    """
+    A = M.mid().inv().mid()
+    return (A * M).inv() * A
+
+
+def _inv_mv(A: arb_mat, parts) -> arb_mat:
+    """An enclosure of M⁻¹ for every M in the mean-value set A + Σ_t D_t·h_t (balls D_t, h_t; h_t around 0).
+
+    With a point C ≈ mid(A)⁻¹, C·M = C·A + Σ_t (C·D_t)·h_t: multiplying C into each D_t *before* widening by
+    h_t keeps the cancellation in C·D_t that the ball hull of A + Σ D_t h_t loses (a factor up to the condition
+    number of M; near a stretched-out arm that makes the hull contain singular matrices). Then
+    M⁻¹ = (C·M)⁻¹·C with C·M a ball around I (:func:`_inv_near_identity`).
+    """
+    n = A.nrows()
+    C = A.mid().inv().mid()
+    K = C * A
+    for D, h in parts:
+        K = K + (C * D) * h
+    return _inv_near_identity(K - _identity(n), n) * C
+
+
+def _float_up(x: arb) -> float:
+    """A float ≥ the upper end of |x|."""
+    u = x.abs_upper()
+    f = float(u)
+    return f if arb(f) >= u else math.nextafter(f, math.inf)
+
+
+def _inv_near_identity(E: arb_mat, n: int) -> arb_mat:
+    """An enclosure of (I + E)⁻¹ for every E in the balls.
+
+    Elimination on I + E first; where it fails (wide balls, ρ(|E|) near 1), the Neumann bound: with
+    Ē ≥ |E| entrywise and I − Ē a nonsingular M-matrix (exact test), ρ(E) ≤ ρ(Ē) < 1 and
+    |(I + E)⁻¹ − I| = |Σ_{m≥1} (−E)^m| ≤ Σ_{m≥1} Ē^m = (I − Ē)⁻¹ − I, so (I + E)⁻¹ ∈ I ± ((I − Ē)⁻¹ − I).
+    """
+    try:
+        return _inv(_identity(n) + E)
+    except ZeroDivisionError:
+        pass
+    Ebar = [[_float_up(E[i, j]) for j in range(n)] for i in range(n)]
+    A = shifted_identity_minus(Ebar)
+    if not m_matrix_test(A)[0]:
+        raise ZeroDivisionError("rho(|E|) < 1 not proved")
+    N = exact_inverse(A)
+    return arb_mat([[arb(int(i == j), _float_up(arb(N[i][j].numerator) / N[i][j].denominator - int(i == j)))
+                     for j in range(n)] for i in range(n)])
+
+
+def _identity(n: int) -> arb_mat:
+    return arb_mat([[int(i == j) for j in range(n)] for i in range(n)])
 
 
 def _sum(coef, mats, n: int) -> arb_mat:
@@ -185,9 +268,7 @@ def _upper(x: arb) -> arb:
     return x.abs_upper() if x.is_finite() else arb("inf")
 
 
-def _min(a: arb, b: arb | None) -> arb:
-    if b is None:
-        return a
+def _min(a: arb, b: arb) -> arb:
     return a if a <= b else b
 
 
@@ -250,62 +331,110 @@ def covers(lo: np.ndarray, hi: np.ndarray, root_lo: np.ndarray, root_hi: np.ndar
 # --------------------------------------------------------------------------------------------------------------
 # the re-proof
 # --------------------------------------------------------------------------------------------------------------
-def reprove(ev: BoxEvaluator, boxes: list[tuple], targets: dict, max_depth: int = MAX_DEPTH,
-            box_budget: int = BOX_BUDGET) -> dict:
-    """Prove every entry's upper ``targets[name][i][j]`` on every box (qlo, qhi, plo, phi).
+def _centre(lo: list[float], hi: list[float]) -> list[float]:
+    return [a + 0.5 * (b - a) for a, b in zip(lo, hi, strict=True)]
 
-    Returns ``unproved`` {(name, i, j): first box index}, ``evaluations`` (boxes enclosed, own sub-boxes
-    included), ``bisected`` (partition boxes the checker had to split), ``seconds``.
+
+def reprove(ev: BoxEvaluator, boxes: list[tuple], targets: dict, inside=None, max_depth: int = MAX_DEPTH,
+            box_budget: int = BOX_BUDGET) -> dict:
+    """Prove every entry's upper ``targets[name][i][j]`` on every box: ``boxes`` = [(index, (qlo, qhi, plo,
+    phi))], in the order to try them.
+
+    An entry that fails on a piece is first tried for a refutation: at the piece's centre z (when
+    ``inside(z)``, the real box) the value is evaluated in arb and, if it provably exceeds the target, the
+    bound is refuted with z as the witness. Otherwise the checker bisects the piece (the variable with the
+    largest mean-value width) up to ``max_depth`` and ``box_budget`` pieces per partition box; an entry still
+    failing then is not re-proved. Either way the entry is dropped from the later boxes (it has failed).
+
+    Returns ``unproved`` {(name, i, j): box index}, ``refuted`` {(name, i, j): (box index, z)},
+    ``evaluations`` (enclosures computed, own pieces included), ``bisected`` (partition boxes the checker
+    split), ``seconds``.
     """
     t0 = time.perf_counter()
     n = ev.n
+    open_ = {(m, i, j) for m in MATRIX_BOUNDS for i in range(n) for j in range(n)}
     unproved: dict[tuple[str, int, int], int] = {}
+    refuted: dict[tuple[str, int, int], tuple[int, list[float]]] = {}
     evaluations = bisected = 0
-    for b, box in enumerate(boxes):
-        stack = [(box, None, 0)]
+    for b, box in boxes:
+        if not open_:
+            break
+        stack = [(box, 0)]
         used, split = 0, False
         while stack:
-            (qlo, qhi, plo, phi), entries, depth = stack.pop()
+            (qlo, qhi, plo, phi), depth = stack.pop()
+            if not open_:
+                break
             res = ev.uppers(qlo, qhi, plo, phi, targets)
             used += 1
             if res is None:
-                failed = entries if entries is not None else [(m, i, j) for m in MATRIX_BOUNDS for i in range(n)
-                                                             for j in range(n)]
-                score = None
+                failed, score = sorted(open_), None
             else:
                 up, score = res
-                failed = [e for e in _failing(up, targets, n) if entries is None or e in entries]
+                failed = [e for e in _failing(up, targets, n) if e in open_]
             if not failed:
                 continue
-            width = [h - lo_ for lo_, h in zip([*qlo, *plo], [*qhi, *phi], strict=True)]
-            if depth >= max_depth or used + 2 > box_budget:
+            z = _centre([*qlo, *plo], [*qhi, *phi])
+            if inside is not None and inside(z):
+                d = len(qlo)
+                try:
+                    vals = ev.point([arb(v) for v in z[:d]], [arb(v) for v in z[d:]])
+                except ZeroDivisionError:
+                    vals = None
+                for e in failed if vals is not None else ():
+                    name, i, j = e
+                    if abs(vals[name][i, j]) > arb(targets[name][i][j]):
+                        refuted[e] = (b, z)
+                        open_.discard(e)
+                failed = [e for e in failed if e in open_]
+                if not failed:
+                    continue
+            lo_all, hi_all = [*qlo, *plo], [*qhi, *phi]
+            if score is None or not any(s > 0 for s in score):
+                score = [(h - a) / np.pi for a, h in zip(qlo, qhi, strict=True)] + [0.0] * len(plo)
+            v = int(np.argmax(score))
+            cut = lo_all[v] + 0.5 * (hi_all[v] - lo_all[v])
+            # no float strictly inside (cannot split further), or the bisection's bounds are reached
+            if depth >= max_depth or used + 2 > box_budget or not lo_all[v] < cut < hi_all[v]:
                 for e in failed:
-                    unproved.setdefault(e, b)
+                    unproved[e] = b
+                    open_.discard(e)
                 continue
             split = True
-            if score is None or not any(s > 0 for s in score):
-                score = [w / np.pi for w in width[:len(qlo)]] + [0.0] * len(plo)
-            v = int(np.argmax(score))
-            lo_all, hi_all = [*qlo, *plo], [*qhi, *phi]
-            cut = lo_all[v] + 0.5 * (hi_all[v] - lo_all[v])
-            if not lo_all[v] < cut < hi_all[v]:  # no float strictly inside: cannot split further
-                for e in failed:
-                    unproved.setdefault(e, b)
-                continue
             a_hi, b_lo = list(hi_all), list(lo_all)
             a_hi[v], b_lo[v] = cut, cut
             d = len(qlo)
-            stack.append(((lo_all[:d], a_hi[:d], lo_all[d:], a_hi[d:]), failed, depth + 1))
-            stack.append(((b_lo[:d], hi_all[:d], b_lo[d:], hi_all[d:]), failed, depth + 1))
+            stack.append(((lo_all[:d], a_hi[:d], lo_all[d:], a_hi[d:]), depth + 1))
+            stack.append(((b_lo[:d], hi_all[:d], b_lo[d:], hi_all[d:]), depth + 1))
         evaluations += used
         bisected += split
-    return {"unproved": unproved, "evaluations": evaluations, "bisected": bisected,
+    return {"unproved": unproved, "refuted": refuted, "evaluations": evaluations, "bisected": bisected,
             "seconds": time.perf_counter() - t0}
 
 
 # --------------------------------------------------------------------------------------------------------------
 # the certificate
 # --------------------------------------------------------------------------------------------------------------
+def _order(doc, q, pi, box_upper, targets) -> np.ndarray:
+    """The order in which to re-prove the boxes: first those holding a witness, then by the largest ratio of
+    a stored box upper to the certificate's; where a bound is wrong this is where it fails, and the entry is
+    then dropped early. Only the order: every box is still proved."""
+    lo = np.concatenate([q[..., 0], pi[..., 0]], axis=1)
+    hi = np.concatenate([q[..., 1], pi[..., 1]], axis=1)
+    prio = np.zeros(q.shape[0])
+    for name in MATRIX_BOUNDS:
+        t = np.asarray(targets[name], dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(t > 0, box_upper[name] / np.where(t > 0, t, 1.0), 0.0)
+        prio = np.maximum(prio, np.nan_to_num(ratio.reshape(ratio.shape[0], -1).max(axis=1), nan=0.0))
+        for row in doc["bounds"][name]["witness"]:
+            for w in row:
+                w = np.asarray(w, dtype=float)
+                if w.shape == (lo.shape[1],):
+                    prio[np.all((lo <= w) & (w <= hi), axis=1)] = np.inf
+    return np.argsort(-prio, kind="stable")
+
+
 def _real_box(doc, arm: ChainArm, r: _Report):
     """(q ranges, kept parameter indices, real half-widths c_k·π_k) after checking the stored box encloses them."""
     spec, box = doc["spec"], doc["box"]
@@ -461,15 +590,19 @@ def examine(doc) -> tuple[list[str], dict]:
     info["boxes"] = int(q.shape[0])
     if not ok:
         return r.failures, info
-    boxes = [(q[b, :, 0].tolist(), q[b, :, 1].tolist(), pi[b, :, 0].tolist(), pi[b, :, 1].tolist())
-             for b in range(q.shape[0])]
-    res = reprove(ev, boxes, targets)
+    boxes = [(int(b), (q[b, :, 0].tolist(), q[b, :, 1].tolist(), pi[b, :, 0].tolist(), pi[b, :, 1].tolist()))
+             for b in _order(doc, q, pi, box_upper, targets)]
+    res = reprove(ev, boxes, targets, inside=lambda z: _in_real_box(z, q_real, half))
+    for (name, i, j), (b, z) in sorted(res["refuted"].items()):
+        r.require(False, f"bounds.{name}[{i}][{j}]: upper {targets[name][i][j]!r} is exceeded at {z} (in "
+                         f"proof.partition box {b}, evaluated in arb): refuted")
     for (name, i, j), b in sorted(res["unproved"].items()):
         r.require(False, f"bounds.{name}[{i}][{j}]: upper {targets[name][i][j]!r} not re-proved on "
                          f"proof.partition box {b} (own enclosure above it after bisecting to depth {MAX_DEPTH} "
                          f"or {BOX_BUDGET} pieces)")
+    failed = len(res["unproved"]) + len(res["refuted"])
     info.update(evaluations=res["evaluations"], bisected=res["bisected"], seconds=round(res["seconds"], 3),
-                entries=4 * n * n, reproved=4 * n * n - len(res["unproved"]))
+                entries=4 * n * n, reproved=4 * n * n - failed)
     return r.failures, info
 
 
