@@ -121,13 +121,12 @@ class BoxEvaluator:
         n = self.n
         Q = [_ball(a, b) for a, b in zip(qlo, qhi, strict=True)]
         P = [_ball(a, b) for a, b in zip(plo, phi, strict=True)]
-        if targets is not None:  # the plain ball evaluation first: cheap, and enough on most boxes
-            try:
-                up = _uppers_of(self.point(Q, P), n)
-                if not _failing(up, targets, n):
-                    return up, None
-            except ZeroDivisionError:
-                pass
+        try:  # the plain ball evaluation first: cheap, and enough on most boxes
+            plain = _uppers_of(self.point(Q, P), n)
+        except ZeroDivisionError:
+            plain = None
+        if plain is not None and targets is not None and not _failing(plain, targets, n):
+            return plain, None
         qc, pc = [b.mid() for b in Q], [b.mid() for b in P]
         dq = [b - c for b, c in zip(Q, qc, strict=True)]  # balls around 0 containing Q − q_c
         dp = [b - c for b, c in zip(P, pc, strict=True)]
@@ -145,13 +144,17 @@ class BoxEvaluator:
             Minv = _inv_mv(centre["M_o"] + _sum(pc, Yc, n),
                            list(zip(dMq, dq, strict=True)) + list(zip(Yc, dp, strict=True)))
         except ZeroDivisionError:
-            return None
+            return None if plain is None else (plain, None)
         Mo = _sum(self.pi0, Y, n)
         DGMo = -(Minv * _sum(P, Y, n))
         DG = DGMo * G
         direct = {"M_o": Mo, "M_inv": Minv, "delta_G": DG, "delta_G_M_o": DGMo,
                   "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG, n)) * arb_mat(_abs_mat(Mo, n))}
         up = _uppers_of(direct, n)
+        if plain is not None:
+            up = {name: [[_min(a, b) for a, b in zip(ra, rb, strict=True)] for ra, rb in zip(up[name], plain[name],
+                                                                                              strict=True)]
+                  for name in MATRIX_BOUNDS}
         if targets is not None and not _failing(up, targets, n):
             return up, None
         dz = dq + dp
@@ -292,9 +295,11 @@ def covers(lo: np.ndarray, hi: np.ndarray, root_lo: np.ndarray, root_hi: np.ndar
     plane x_d = s has every box on one side (hi_d ≤ s or lo_d ≥ s). Recursively, a region is covered when such
     a plane splits it with the left boxes covering the left part and the right ones the right part, or when it
     is one box that contains it. Success proves coverage (float comparisons are exact; boxes may overlap or
-    stick out of the region, which soundness allows). A plane is found by sorting the boxes by lo_d and taking
-    the first s = lo_d where every box before it ends at or below s: O(B log B) per level. Cheaper and exact,
-    unlike an exact volume sum with pairwise disjointness, which costs O(B²) pairs (4·10⁸ at 20000 boxes).
+    stick out of the region, which soundness allows; a cover that is not a binary partition, e.g. boxes that
+    straddle every plane, is not recognised: False, conservatively). A plane is found by sorting the boxes by
+    lo_d and taking the first s = lo_d where every box before it ends at or below s: O(B log B) per level.
+    Cheaper and as exact as a volume sum with pairwise disjointness, which costs O(B²) pairs (2·10⁸ at 20000
+    boxes) and would reject the overlaps that soundness allows.
     """
     stack = [(np.arange(lo.shape[0]), root_lo.copy(), root_hi.copy())]
     while stack:
@@ -303,8 +308,8 @@ def covers(lo: np.ndarray, hi: np.ndarray, root_lo: np.ndarray, root_hi: np.ndar
             return False, f"no box covers the region {list(zip(rlo.tolist(), rhi.tolist()))}"
         if np.any(lo[idx].min(axis=0) > rlo) or np.any(hi[idx].max(axis=0) < rhi):
             return False, f"the boxes do not reach the edges of the region {list(zip(rlo.tolist(), rhi.tolist()))}"
-        if idx.size == 1:
-            continue  # the one box reaches every edge of the region: it contains it
+        if np.any(np.all(lo[idx] <= rlo, axis=1) & np.all(hi[idx] >= rhi, axis=1)):
+            continue  # one box contains the region (the others are redundant there)
         found = False
         for d in range(lo.shape[1]):
             order = idx[np.argsort(lo[idx, d], kind="stable")]
