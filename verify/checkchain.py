@@ -302,10 +302,17 @@ def covers(lo: np.ndarray, hi: np.ndarray, root_lo: np.ndarray, root_hi: np.ndar
     boxes) and would reject the overlaps that soundness allows.
     """
     stack = [(np.arange(lo.shape[0]), root_lo.copy(), root_hi.copy())]
+    lo_rows, hi_rows = lo.tolist(), hi.tolist()
     while stack:
         idx, rlo, rhi = stack.pop()
         if idx.size == 0:
             return False, f"no box covers the region {list(zip(rlo.tolist(), rhi.tolist()))}"
+        if idx.size == 1:  # a leaf (most nodes): plain comparisons, no array calls
+            b = int(idx[0])
+            if all(a <= r for a, r in zip(lo_rows[b], rlo.tolist())) and all(
+                    h >= r for h, r in zip(hi_rows[b], rhi.tolist())):
+                continue
+            return False, f"box {b} does not reach the edges of the region {list(zip(rlo.tolist(), rhi.tolist()))}"
         if np.any(lo[idx].min(axis=0) > rlo) or np.any(hi[idx].max(axis=0) < rhi):
             return False, f"the boxes do not reach the edges of the region {list(zip(rlo.tolist(), rhi.tolist()))}"
         if np.any(np.all(lo[idx] <= rlo, axis=1) & np.all(hi[idx] >= rhi, axis=1)):
