@@ -195,13 +195,29 @@ def test_lowered_upper_bound_is_rejected_without_rederive(chain_doc, name):
     assert info["reproved"] == 15
 
 
-def test_bound_below_a_value_in_the_box_is_refuted(chain_doc):
-    """Lowered below what a box attains (but above the witness value): refuted at a point, not only unproved."""
-    name, (i, j) = "delta_G_M_o", (1, 0)
-    lower = chain_doc["bounds"][name]["lower"][i][j]
-    doc = forged(chain_doc, name, i, j, lower * 0.5)
-    failures, _ = checkchain.examine(doc)
-    assert any(f"bounds.{name}[{i}][{j}]" in f for f in failures)  # lower > upper, and the witness exceeds it
+def targets_entries(targets):
+    return [(name, i, j) for name, m in targets.items() for i in range(len(m)) for j in range(len(m))]
+
+
+def test_bounds_below_values_in_the_box_are_refuted_at_a_point(chain_doc):
+    """reprove() with every target at half the attained value: every entry fails; those of M⁻¹ (large at the
+    centre of the first box) are refuted at a piece's centre, a point where arb proves the value above the
+    target; ΔG vanishes at δπ = 0, so its entries are left unproved instead (the bisection runs out)."""
+    ctx.prec = checkchain.PRECISION_BITS
+    arm = ChainArm.from_spec(chain_doc["spec"])
+    kept = [arm.names.index(x) for x in chain_doc["box"]["parameters"]["names"]]
+    ev = checkchain.BoxEvaluator(arm, kept)
+    part = chain_doc["proof"]["partition"]
+    boxes = [(b, ([a for a, _ in q], [h for _, h in q], [a for a, _ in p], [h for _, h in p]))
+             for b, (q, p) in enumerate(zip(part["q"], part["delta_pi"]))]
+    targets = {name: (0.5 * np.asarray(chain_doc["bounds"][name]["lower"])).tolist() for name in check.MATRIX_BOUNDS}
+    res = checkchain.reprove(ev, boxes, targets, inside=lambda z: True)
+    assert set(res["refuted"]) | set(res["unproved"]) == set(targets_entries(targets))
+    assert {e[0] for e in res["refuted"]} == {"M_inv"}
+    for (name, i, j), (_, z) in res["refuted"].items():
+        d = len(chain_doc["box"]["q"])
+        value = ev.point([arb(v) for v in z[:d]], [arb(v) for v in z[d:]])[name][i, j]
+        assert abs(value) > arb(targets[name][i][j])
 
 
 def test_removed_partition_box_is_rejected(chain_doc):
@@ -251,6 +267,14 @@ def test_schema_accepts_chain_layout_and_rejects_malformed(chain_doc):
     d = copy.deepcopy(chain_doc)
     del d["model"]  # then it must be a two-link certificate, which it is not
     assert schema_errors(d)
+
+
+@pytest.mark.slow
+def test_shipped_example_at_2000_boxes_is_re_proved():
+    spec = load_spec("examples/nlink/arm2_vertical.toml")
+    spec = dataclasses.replace(spec, bounds=dataclasses.replace(spec.bounds, max_boxes=2000))
+    failures, info = checkchain.examine(certify_chain(spec, with_max_uncertainty=False))
+    assert failures == [] and info["boxes"] == 2000 and info["reproved"] == 16
 
 
 @pytest.mark.slow
