@@ -87,21 +87,29 @@ class BoxEvaluator:
         Y, dY = self.arm.basis(q, derivatives)
         return [Y[k] for k in self.kept], [[row[k] for k in self.kept] for row in dY]
 
-    def _core(self, Y, dpi):
-        """Mo, G = Mo⁻¹, M⁻¹, ΔG·Mo, ΔG from Y_k (balls) and δπ (balls), through E = Mo⁻¹δM = Σ_k δπ_k (G Y_k).
+    def _core(self, Y, dpi, G=None):
+        """Mo, G = Mo⁻¹, M⁻¹, ΔG·Mo, ΔG from Y_k (balls) and δπ (balls), through E = Mo⁻¹δM = Σ_k δπ_k A_k.
 
-        E keeps δM's dependence on each δπ_k as one matrix G Y_k times one ball, so the set of E is far
+        A_k = G Y_k: E keeps δM's dependence on each δπ_k as one matrix times one ball, so the set of E is far
         smaller than Mo⁻¹ times the box of matrices δM (whose entries would vary independently, and M = Mo +
-        δM would then contain singular matrices). M = Mo(I + E), so M⁻¹ = (I + E)⁻¹G, ΔG·Mo = −(I + E)⁻¹E and
-        ΔG = ΔG·Mo·G.
+        δM would then contain singular matrices). M = Mo(I + E) and, with R = (I + E)⁻¹ and the identity
+        R·E = E − R·E·E,
+
+            ΔG·Mo = −R·E = −E + E·R·E,   ΔG = −R·E·G = −EG + E·R·EG,   M⁻¹ = G + ΔG,
+
+        where EG = Σ_k δπ_k (A_k G) is exact in δπ (its enclosure is the linear sup Σ_k Δπ_k|A_k G| about the
+        centre), tighter than E times G; only the second-order terms pay for the products of balls.
         """
         n = self.n
         Mo = _sum(self.pi0, Y, n)
-        G = _inv(Mo)
-        E = _sum(dpi, [G * Yk for Yk in Y], n)
+        G = _inv(Mo) if G is None else G  # a given G encloses Mo⁻¹ over the same q (a mean-value enclosure)
+        A = [G * Yk for Yk in Y]
+        E = _sum(dpi, A, n)
+        EG = _sum(dpi, [Ak * G for Ak in A], n)
         R = _inv_near_identity(E, n)
-        DGMo = -(R * E)
-        return Mo, G, R * G, DGMo, DGMo * G
+        DGMo = E * R * E - E
+        DG = E * R * EG - EG
+        return Mo, G, G + DG, DGMo, DG
 
     def point(self, q, dpi) -> dict[str, arb_mat]:
         """All four matrices and Mo at one point (or directly over balls) q_2..q_n, δπ."""
@@ -151,6 +159,13 @@ class BoxEvaluator:
         direct = {"M_o": Mo, "M_inv": Minv, "delta_G": DG, "delta_G_M_o": DGMo,
                   "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG, n)) * arb_mat(_abs_mat(Mo, n))}
         up = _uppers_of(direct, n)
+        if plain is None:  # the plain evaluation again, with the mean-value enclosure of G over Q
+            try:
+                Mo_, _, Minv_, DGMo_, DG_ = self._core(Y, P, G)
+                plain = _uppers_of({"M_o": Mo_, "M_inv": Minv_, "delta_G": DG_, "delta_G_M_o": DGMo_,
+                                    "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG_, n)) * arb_mat(_abs_mat(Mo_, n))}, n)
+            except ZeroDivisionError:
+                pass
         if plain is not None:
             up = {name: [[_min(a, b) for a, b in zip(ra, rb, strict=True)] for ra, rb in zip(up[name], plain[name],
                                                                                               strict=True)]
