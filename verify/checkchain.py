@@ -120,11 +120,12 @@ class BoxEvaluator:
         absMo = arb_mat(_abs_mat(Mo, n))
         return {"M_o": Mo, "M_inv": Minv, "delta_G": DG, "delta_G_M_o": DGMo, "abs_delta_G_abs_M_o": absDG * absMo}
 
-    def uppers(self, qlo, qhi, plo, phi, targets=None):
+    def uppers(self, qlo, qhi, plo, phi, targets=None, entries=None):
         """Upper bounds (exact arbs) of every |entry| over the box, and a split score per variable.
 
         Returns None when the box's M cannot be proved invertible. With ``targets`` {name: n×n floats}, the
-        mean-value form is skipped when the direct evaluation already proves every entry ≤ its target.
+        mean-value form is skipped when the direct evaluation already proves every entry (of ``entries``,
+        default all) ≤ its target.
         """
         n = self.n
         Q = [_ball(a, b) for a, b in zip(qlo, qhi, strict=True)]
@@ -133,7 +134,7 @@ class BoxEvaluator:
             plain = _uppers_of(self.point(Q, P), n)
         except ZeroDivisionError:
             plain = None
-        if plain is not None and targets is not None and not _failing(plain, targets, n):
+        if plain is not None and targets is not None and not _failing(plain, targets, n, entries):
             return plain, None
         qc, pc = [b.mid() for b in Q], [b.mid() for b in P]
         dq = [b - c for b, c in zip(Q, qc, strict=True)]  # balls around 0 containing Q − q_c
@@ -170,7 +171,7 @@ class BoxEvaluator:
             up = {name: [[_min(a, b) for a, b in zip(ra, rb, strict=True)] for ra, rb in zip(up[name], plain[name],
                                                                                               strict=True)]
                   for name in MATRIX_BOUNDS}
-        if targets is not None and not _failing(up, targets, n):
+        if targets is not None and not _failing(up, targets, n, entries):
             return up, None
         dz = dq + dp
         # ∂/∂q_v: ∂M = Σ π_k ∂Y_k, ∂M⁻¹ = −M⁻¹ ∂M M⁻¹, ∂G = −G ∂Mo G, ΔG = M⁻¹ − G, ΔG·Mo
@@ -294,9 +295,11 @@ def _uppers_of(vals: dict[str, arb_mat], n: int) -> dict[str, list[list[arb]]]:
     return {name: [[_upper(vals[name][i, j]) for j in range(n)] for i in range(n)] for name in MATRIX_BOUNDS}
 
 
-def _failing(up, targets, n: int) -> list[tuple[str, int, int]]:
-    return [(name, i, j) for name in MATRIX_BOUNDS for i in range(n) for j in range(n)
-            if not up[name][i][j] <= arb(targets[name][i][j])]
+def _failing(up, targets, n: int, entries=None) -> list[tuple[str, int, int]]:
+    """The entries (of ``entries``, default all) whose upper is not proved ≤ the target."""
+    if entries is None:
+        entries = [(name, i, j) for name in MATRIX_BOUNDS for i in range(n) for j in range(n)]
+    return [(name, i, j) for name, i, j in entries if not up[name][i][j] <= arb(targets[name][i][j])]
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -386,19 +389,21 @@ def reprove(ev: BoxEvaluator, boxes: list[tuple], targets: dict, inside=None, ma
     for b, box in boxes:
         if not open_:
             break
-        stack = [(box, 0)]
+        stack = [(box, None, 0)]
         used, split = 0, False
         while stack:
-            (qlo, qhi, plo, phi), depth = stack.pop()
-            if not open_:
-                break
-            res = ev.uppers(qlo, qhi, plo, phi, targets)
+            # entries: those still failing on the parent piece (the others are proved on all of it)
+            (qlo, qhi, plo, phi), entries, depth = stack.pop()
+            live = sorted(open_) if entries is None else [e for e in entries if e in open_]
+            if not live:
+                continue
+            res = ev.uppers(qlo, qhi, plo, phi, targets, live)
             used += 1
             if res is None:
-                failed, score = sorted(open_), None
+                failed, score = live, None
             else:
                 up, score = res
-                failed = [e for e in _failing(up, targets, n) if e in open_]
+                failed = _failing(up, targets, n, live)
             if not failed:
                 continue
             z = _centre([*qlo, *plo], [*qhi, *phi])
@@ -431,8 +436,8 @@ def reprove(ev: BoxEvaluator, boxes: list[tuple], targets: dict, inside=None, ma
             a_hi, b_lo = list(hi_all), list(lo_all)
             a_hi[v], b_lo[v] = cut, cut
             d = len(qlo)
-            stack.append(((lo_all[:d], a_hi[:d], lo_all[d:], a_hi[d:]), depth + 1))
-            stack.append(((b_lo[:d], hi_all[:d], b_lo[d:], hi_all[d:]), depth + 1))
+            stack.append(((lo_all[:d], a_hi[:d], lo_all[d:], a_hi[d:]), failed, depth + 1))
+            stack.append(((b_lo[:d], hi_all[:d], b_lo[d:], hi_all[d:]), failed, depth + 1))
         evaluations += used
         bisected += split
     return {"unproved": unproved, "refuted": refuted, "evaluations": evaluations, "bisected": bisected,
