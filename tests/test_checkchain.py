@@ -200,9 +200,9 @@ def targets_entries(targets):
 
 
 def test_bounds_below_values_in_the_box_are_refuted_at_a_point(chain_doc):
-    """reprove() with every target at half the attained value: every entry fails; those of M⁻¹ (large at the
-    centre of the first box) are refuted at a piece's centre, a point where arb proves the value above the
-    target; ΔG vanishes at δπ = 0, so its entries are left unproved instead (the bisection runs out)."""
+    """reprove() with every target at half the attained value: every entry fails, and those of M⁻¹ (large at
+    the centre of any box) are refuted at a piece's centre, a point where arb proves the value above the target
+    (ΔG vanishes at δπ = 0: its entries may be left unproved instead, when the bisection runs out first)."""
     ctx.prec = checkchain.PRECISION_BITS
     arm = ChainArm.from_spec(chain_doc["spec"])
     kept = [arm.names.index(x) for x in chain_doc["box"]["parameters"]["names"]]
@@ -213,7 +213,7 @@ def test_bounds_below_values_in_the_box_are_refuted_at_a_point(chain_doc):
     targets = {name: (0.5 * np.asarray(chain_doc["bounds"][name]["lower"])).tolist() for name in check.MATRIX_BOUNDS}
     res = checkchain.reprove(ev, boxes, targets, inside=lambda z: True)
     assert set(res["refuted"]) | set(res["unproved"]) == set(targets_entries(targets))
-    assert {e[0] for e in res["refuted"]} == {"M_inv"}
+    assert {("M_inv", i, j) for i in range(2) for j in range(2)} <= set(res["refuted"])
     for (name, i, j), (_, z) in res["refuted"].items():
         d = len(chain_doc["box"]["q"])
         value = ev.point([arb(v) for v in z[:d]], [arb(v) for v in z[d:]])[name][i, j]

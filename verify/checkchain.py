@@ -58,7 +58,7 @@ __all__ = ["BoxEvaluator", "covers", "examine", "reprove", "summary"]
 PRECISION_BITS = 96
 CHAIN_FORMULATIONS = ("separated", "product")
 #: the checker's own bisection of one partition box: at most this depth and this many sub-boxes evaluated
-MAX_DEPTH = 12
+MAX_DEPTH = 24
 BOX_BUDGET = 256
 SMOOTH = ("M_inv", "delta_G", "delta_G_M_o")  # the fourth, |ΔG|·|Mo|, is a product of enclosures
 
