@@ -283,3 +283,15 @@ def test_rederive_confirms_an_honest_chain_certificate(chain_doc, tmp_path, caps
     path.write_text(json.dumps(chain_doc))
     assert check.main([str(path), "--rederive", "--json"]) == 0
     assert "bounds re-derived (the producer's engine)" in json.loads(capsys.readouterr().out)["checked"]
+
+
+def test_a_zero_parameter_with_relative_uncertainty_is_left_out_by_both(tmp_path):
+    """Link 2 without rotational inertia but ±10 % on inertias: I2 has radius 0, so neither side keeps it."""
+    text = open("examples/nlink/arm2_vertical.toml", encoding="utf-8").read()
+    text = text.replace("inertia = 0.08", "inertia = 0.0") + "\n[bounds]\nmax_boxes = 128\n"
+    path = tmp_path / "arm.toml"
+    path.write_text(text)
+    doc = certify_chain(load_spec(path), with_max_uncertainty=False)
+    assert "I2" not in doc["box"]["parameters"]["names"]
+    failures, info = checkchain.examine(doc)
+    assert failures == [] and info["reproved"] == 16

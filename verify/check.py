@@ -195,7 +195,8 @@ def _value_check(r: _Report, where: str, upper: float, lower: float, value: arb,
                   f"{lower!r}, {v.str(5)}")
         return
     r.require(arb(upper) >= v, f"{where}: upper {upper!r} is not >= the value at the witness {v.str(20)}")
-    r.require(arb(lower) <= v, f"{where}: lower {lower!r} is not <= the value at the witness {v.str(20)}")
+    # |value| ≥ 0 whatever the ball: a lower of 0 needs no evaluation (a ball around 0 cannot prove 0 ≤ it)
+    r.require(lower <= 0 or arb(lower) <= v, f"{where}: lower {lower!r} is not <= the value at the witness {v.str(20)}")
 
 
 def _check_bounds(doc, arm: PointMassArm, real_box, r: _Report) -> None:

@@ -477,7 +477,8 @@ def _real_box(doc, arm: ChainArm, r: _Report):
               f"box.q = {box['q']} is not the spec's q ranges {q_spec}")
     rel = [*unc["mass"], *unc.get("inertia", [0.0] * n), unc.get("payload", 0.0)]
     par = box["parameters"]
-    kept = [k for k in range(2 * n + 1) if arm.nominal[k] != 0 or rel[k] != 0]
+    # the parameters that can contribute: a zero nominal has a zero radius (c·0) and adds nothing
+    kept = [k for k in range(2 * n + 1) if arm.nominal[k] != 0 or Fraction(rel[k]) * Fraction(arm.nominal[k]) != 0]
     names = [arm.names[k] for k in kept]
     r.require(par["names"] == names, f"box.parameters.names = {par['names']} is not the uncertain or nonzero "
                                      f"parameters {names}")
