@@ -59,7 +59,7 @@ PRECISION_BITS = 96
 CHAIN_FORMULATIONS = ("separated", "product")
 #: the checker's own bisection of one partition box: at most this depth and this many sub-boxes evaluated
 MAX_DEPTH = 24
-BOX_BUDGET = 256
+BOX_BUDGET = 1024
 SMOOTH = ("M_inv", "delta_G", "delta_G_M_o")  # the fourth, |ΔG|·|Mo|, is a product of enclosures
 
 
