@@ -1,0 +1,668 @@
+"""Independent re-proof of an n-link (``"model": "chain"``) certificate from the proof it carries.
+
+Called by ``python -m verify.check CERT`` for chain certificates. Nothing here uses the code that wrote the
+certificate: the arm is evaluated by :mod:`verify.armball` (forward kinematics and Jacobians by hand, python-flint
+``arb`` balls), the decisions by :mod:`verify.exact`. Checked:
+
+* schema, ``sha256``, ``spec_sha256`` (as for two links);
+* the box: ``box.q`` is the spec's q ranges; ``box.parameters`` names exactly the inertial parameters that are
+  uncertain or nonzero, at their nominal values, with radii that enclose c_k·π_k (rounded outwards, a few ulp);
+* **coverage** of the real box Q × Π by ``proof.partition``, decided exactly (:func:`covers`);
+* **every upper bound re-proved**: on every box of the partition the checker's own enclosure of each entry of
+  each of the four matrices is ≤ the certificate's upper (and the box's stored upper ≤ the certificate's
+  upper). An enclosure is the smaller of the direct ball evaluation and a mean-value form
+  F(z_c) + Σ_v ∂F/∂z_v(Z)·(Z_v − z_c,v) over z = (q_2..q_n, δπ); where it is too loose, the checker bisects
+  that box itself (bounded: :data:`MAX_DEPTH`, :data:`BOX_BUDGET`), and an entry it cannot prove on some piece
+  is *not re-proved* (a failure);
+* witnesses: inside the real box, lower ≤ |value at the witness| ≤ upper in arb, gap = upper − lower;
+* ξ of both sound formulations, τ, gains and verdict: exact, as for two links (:mod:`verify.check`).
+
+Why the target is the certificate's upper and not each box's stored upper: soundness of the certificate needs
+sup_box |F| ≤ upper on every box, nothing more; the producer's per-box enclosures are tighter than a second,
+independent method needs to be away from the maximiser, and requiring the checker to match each of them
+would make it repeat the producer's method. The stored box uppers are still checked to be ≤ the certificate's.
+
+Not checked: ``max_uncertainty`` (margins are the engine's answers at other scales of the box; ``--rederive``
+re-runs the engine at scale 1 only) and ``proof.partition.rho`` (not needed: the enclosures here prove
+invertibility themselves).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from fractions import Fraction
+
+import numpy as np
+from flint import arb, arb_mat, ctx
+
+from .armball import ChainArm
+from .certificate import certificate_hash
+from .check import (
+    MATRIX_BOUNDS,
+    SOUND_BOUND,
+    _check_gain_entries,
+    _check_m,
+    _check_tau,
+    _decided_by,
+    _expected_verdict,
+    _Report,
+    _spec_hash,
+    _value_check,
+)
+from .exact import exact_float, exact_inverse, m_matrix_test, shifted_identity_minus, symmetric_pd_test
+from .schema import schema_errors
+
+__all__ = ["BoxEvaluator", "covers", "examine", "reprove", "summary"]
+
+PRECISION_BITS = 96
+CHAIN_FORMULATIONS = ("separated", "product")
+#: the checker's own bisection of one partition box: at most this depth and this many sub-boxes evaluated
+MAX_DEPTH = 24
+BOX_BUDGET = 1024
+SMOOTH = ("M_inv", "delta_G", "delta_G_M_o")  # the fourth, |ΔG|·|Mo|, is a product of enclosures
+
+
+def _ball(lo: float, hi: float) -> arb:
+    """A ball containing the real interval [lo, hi]."""
+    return arb(lo).union(arb(hi))
+
+
+def _abs_mat(A: arb_mat, n: int) -> list[list[arb]]:
+    return [[abs(A[i, j]) for j in range(n)] for i in range(n)]
+
+
+class BoxEvaluator:
+    """The four matrices of the certificate over boxes of (q_2..q_n, δπ), from :class:`ChainArm`.
+
+    ``kept`` are the indices (into :attr:`ChainArm.names`) of the certificate's parameters; the others are zero
+    and exact and do not enter.
+    """
+
+    def __init__(self, arm: ChainArm, kept: list[int]):
+        self.arm, self.n, self.kept = arm, arm.n, kept
+        self.pi0 = [arm.nominal[k] for k in kept]
+
+    def _basis(self, q, derivatives=False):
+        Y, dY = self.arm.basis(q, derivatives)
+        return [Y[k] for k in self.kept], [[row[k] for k in self.kept] for row in dY]
+
+    def _core(self, Y, dpi, G=None):
+        """Mo, G = Mo⁻¹, M⁻¹, ΔG·Mo, ΔG from Y_k (balls) and δπ (balls), through E = Mo⁻¹δM = Σ_k δπ_k A_k.
+
+        A_k = G Y_k: E keeps δM's dependence on each δπ_k as one matrix times one ball, so the set of E is far
+        smaller than Mo⁻¹ times the box of matrices δM (whose entries would vary independently, and M = Mo +
+        δM would then contain singular matrices). M = Mo(I + E) and, with R = (I + E)⁻¹ and the identity
+        R·E = E − R·E·E,
+
+            ΔG·Mo = −R·E = −E + E·R·E,   ΔG = −R·E·G = −EG + E·R·EG,   M⁻¹ = G + ΔG,
+
+        where EG = Σ_k δπ_k (A_k G) is exact in δπ (its enclosure is the linear sup Σ_k Δπ_k|A_k G| about the
+        centre), tighter than E times G; only the second-order terms pay for the products of balls.
+        """
+        n = self.n
+        Mo = _sum(self.pi0, Y, n)
+        G = _inv(Mo) if G is None else G  # a given G encloses Mo⁻¹ over the same q (a mean-value enclosure)
+        A = [G * Yk for Yk in Y]
+        E = _sum(dpi, A, n)
+        EG = _sum(dpi, [Ak * G for Ak in A], n)
+        R = _inv_near_identity(E, n)
+        DGMo = E * R * E - E
+        DG = E * R * EG - EG
+        return Mo, G, G + DG, DGMo, DG
+
+    def point(self, q, dpi) -> dict[str, arb_mat]:
+        """All four matrices and Mo at one point (or directly over balls) q_2..q_n, δπ."""
+        n = self.n
+        Y, _ = self._basis(q)
+        Mo, _, Minv, DGMo, DG = self._core(Y, dpi)
+        absDG = arb_mat(_abs_mat(DG, n))
+        absMo = arb_mat(_abs_mat(Mo, n))
+        return {"M_o": Mo, "M_inv": Minv, "delta_G": DG, "delta_G_M_o": DGMo, "abs_delta_G_abs_M_o": absDG * absMo}
+
+    def uppers(self, qlo, qhi, plo, phi, targets=None, entries=None):
+        """Upper bounds (exact arbs) of every |entry| over the box, and a split score per variable.
+
+        Returns None when the box's M cannot be proved invertible. With ``targets`` {name: n×n floats}, the
+        mean-value form is skipped when the direct evaluation already proves every entry (of ``entries``,
+        default all) ≤ its target.
+        """
+        n = self.n
+        Q = [_ball(a, b) for a, b in zip(qlo, qhi, strict=True)]
+        P = [_ball(a, b) for a, b in zip(plo, phi, strict=True)]
+        try:  # the plain ball evaluation first: cheap, and enough on most boxes
+            plain = _uppers_of(self.point(Q, P), n)
+        except ZeroDivisionError:
+            plain = None
+        if plain is not None and targets is not None and not _failing(plain, targets, n, entries):
+            return plain, None
+        qc, pc = [b.mid() for b in Q], [b.mid() for b in P]
+        dq = [b - c for b, c in zip(Q, qc, strict=True)]  # balls around 0 containing Q − q_c
+        dp = [b - c for b, c in zip(P, pc, strict=True)]
+        try:
+            centre = self.point(qc, pc)
+            Yc, _ = self._basis(qc)
+            Y, dY = self._basis(Q, derivatives=True)
+            Mo_c = _sum(self.pi0, Yc, n)
+            dMo = [_sum(self.pi0, dY[v], n) for v in range(len(Q))]
+            pi_box = [arb(a) + b for a, b in zip(self.pi0, P, strict=True)]
+            dMq = [_sum(pi_box, dY[v], n) for v in range(len(Q))]
+            # Mo(Q) ⊂ Mo(q_c) + Σ_v ∂Mo/∂q_v(Q)·(Q_v − q_c,v); M(Z) ⊂ M(z_c) + Σ_v ∂M/∂q_v(Z)·(Q_v − q_c,v)
+            # + Σ_k Y_k(q_c)·(Π_k − π_c,k) (M is linear in π): inverted as mean-value sets (:func:`_inv_mv`)
+            G = _inv_mv(Mo_c, list(zip(dMo, dq, strict=True)))
+            Minv = _inv_mv(centre["M_o"] + _sum(pc, Yc, n),
+                           list(zip(dMq, dq, strict=True)) + list(zip(Yc, dp, strict=True)))
+        except ZeroDivisionError:
+            return None if plain is None else (plain, None)
+        Mo = _sum(self.pi0, Y, n)
+        DGMo = -(Minv * _sum(P, Y, n))
+        DG = DGMo * G
+        direct = {"M_o": Mo, "M_inv": Minv, "delta_G": DG, "delta_G_M_o": DGMo,
+                  "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG, n)) * arb_mat(_abs_mat(Mo, n))}
+        up = _uppers_of(direct, n)
+        if plain is None:  # the plain evaluation again, with the mean-value enclosure of G over Q
+            try:
+                Mo_, _, Minv_, DGMo_, DG_ = self._core(Y, P, G)
+                plain = _uppers_of({"M_o": Mo_, "M_inv": Minv_, "delta_G": DG_, "delta_G_M_o": DGMo_,
+                                    "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG_, n)) * arb_mat(_abs_mat(Mo_, n))}, n)
+            except ZeroDivisionError:
+                pass
+        if plain is not None:
+            up = {name: [[_min(a, b) for a, b in zip(ra, rb, strict=True)] for ra, rb in zip(up[name], plain[name],
+                                                                                              strict=True)]
+                  for name in MATRIX_BOUNDS}
+        if targets is not None and not _failing(up, targets, n, entries):
+            return up, None
+        dz = dq + dp
+        # ∂/∂q_v: ∂M = Σ π_k ∂Y_k, ∂M⁻¹ = −M⁻¹ ∂M M⁻¹, ∂G = −G ∂Mo G, ΔG = M⁻¹ − G, ΔG·Mo
+        # ∂/∂δπ_k: ∂M⁻¹ = ∂ΔG = −M⁻¹ Y_k M⁻¹, ∂(ΔG·Mo) = −M⁻¹ Y_k M⁻¹ Mo (Mo does not depend on δπ)
+        derivs = {name: [] for name in (*SMOOTH, "M_o")}
+        for v in range(len(Q)):
+            Moq, Mq = dMo[v], dMq[v]
+            dMinv = -(Minv * Mq * Minv)
+            dDG = dMinv + G * Moq * G
+            derivs["M_inv"].append(dMinv)
+            derivs["delta_G"].append(dDG)
+            derivs["delta_G_M_o"].append(dDG * Mo + DG * Moq)
+            derivs["M_o"].append(Moq)
+        for k in range(len(P)):
+            T = -(Minv * Y[k] * Minv)
+            derivs["M_inv"].append(T)
+            derivs["delta_G"].append(T)
+            derivs["delta_G_M_o"].append(T * Mo)
+        mv = {}
+        for name in (*SMOOTH, "M_o"):
+            A = centre[name]
+            for D, h in zip(derivs[name], dz, strict=False):
+                A = A + D * h
+            mv[name] = A
+        absDG = [[_min(_upper(mv["delta_G"][i, j]), _upper(direct["delta_G"][i, j]))
+                  for j in range(n)] for i in range(n)]
+        absMo = [[_min(_upper(mv["M_o"][i, j]), _upper(direct["M_o"][i, j]))
+                  for j in range(n)] for i in range(n)]
+        out = {}
+        for name in SMOOTH:
+            out[name] = [[_min(_upper(mv[name][i, j]), up[name][i][j])
+                          for j in range(n)] for i in range(n)]
+        prod = [[sum((absDG[i][k] * absMo[k][j] for k in range(n)), arb(0)).abs_upper() for j in range(n)]
+                for i in range(n)]
+        out["abs_delta_G_abs_M_o"] = [[_min(prod[i][j], up["abs_delta_G_abs_M_o"][i][j])
+                                       for j in range(n)] for i in range(n)]
+        # split score of each variable: its share of the mean-value widths of the smooth entries
+        score = []
+        for v, h in enumerate(dz):
+            s = 0.0
+            for name in SMOOTH:
+                D = derivs[name][v] * h
+                s += sum(float(_upper(D[i, j])) for i in range(n) for j in range(n))
+            score.append(s)
+        return out, score
+
+
+def _inv(M: arb_mat) -> arb_mat:
+    """An enclosure of M⁻¹ for every matrix M in the balls (ZeroDivisionError when not all are proved invertible).
+
+    Preconditioned: with a point matrix A ≈ mid(M)⁻¹, M⁻¹ = (A·M)⁻¹·A for every M, and A·M is a ball around
+    I that elimination inverts far more tightly (and for far wider balls) than M itself.
+    """
+    A = M.mid().inv().mid()
+    return (A * M).inv() * A
+
+
+def _inv_mv(A: arb_mat, parts) -> arb_mat:
+    """An enclosure of M⁻¹ for every M in the mean-value set A + Σ_t D_t·h_t (balls D_t, h_t; h_t around 0).
+
+    With a point C ≈ mid(A)⁻¹, C·M = C·A + Σ_t (C·D_t)·h_t: multiplying C into each D_t *before* widening by
+    h_t keeps the cancellation in C·D_t that the ball hull of A + Σ D_t h_t loses (a factor up to the condition
+    number of M; near a stretched-out arm that makes the hull contain singular matrices). Then
+    M⁻¹ = (C·M)⁻¹·C with C·M a ball around I (:func:`_inv_near_identity`).
+    """
+    n = A.nrows()
+    C = A.mid().inv().mid()
+    K = C * A
+    for D, h in parts:
+        K = K + (C * D) * h
+    return _inv_near_identity(K - _identity(n), n) * C
+
+
+def _float_up(x: arb) -> float:
+    """A float ≥ the upper end of |x|."""
+    u = x.abs_upper()
+    f = float(u)
+    return f if arb(f) >= u else math.nextafter(f, math.inf)
+
+
+def _inv_near_identity(E: arb_mat, n: int) -> arb_mat:
+    """An enclosure of (I + E)⁻¹ for every E in the balls.
+
+    Elimination on I + E first; where it fails (wide balls, ρ(|E|) near 1), the Neumann bound: with
+    Ē ≥ |E| entrywise and I − Ē a nonsingular M-matrix (exact test), ρ(E) ≤ ρ(Ē) < 1 and
+    |(I + E)⁻¹ − I| = |Σ_{m≥1} (−E)^m| ≤ Σ_{m≥1} Ē^m = (I − Ē)⁻¹ − I, so (I + E)⁻¹ ∈ I ± ((I − Ē)⁻¹ − I).
+    """
+    try:
+        return _inv(_identity(n) + E)
+    except ZeroDivisionError:
+        pass
+    Ebar = [[_float_up(E[i, j]) for j in range(n)] for i in range(n)]
+    A = shifted_identity_minus(Ebar)
+    if not m_matrix_test(A)[0]:
+        raise ZeroDivisionError("rho(|E|) < 1 not proved")
+    N = exact_inverse(A)
+    return arb_mat([[arb(int(i == j), _float_up(arb(N[i][j].numerator) / N[i][j].denominator - int(i == j)))
+                     for j in range(n)] for i in range(n)])
+
+
+def _identity(n: int) -> arb_mat:
+    return arb_mat([[int(i == j) for j in range(n)] for i in range(n)])
+
+
+def _sum(coef, mats, n: int) -> arb_mat:
+    out = arb_mat(n, n)
+    for c, A in zip(coef, mats, strict=True):
+        out = out + A * arb(c)
+    return out
+
+
+def _upper(x: arb) -> arb:
+    return x.abs_upper() if x.is_finite() else arb("inf")
+
+
+def _min(a: arb, b: arb) -> arb:
+    return a if a <= b else b
+
+
+def _uppers_of(vals: dict[str, arb_mat], n: int) -> dict[str, list[list[arb]]]:
+    return {name: [[_upper(vals[name][i, j]) for j in range(n)] for i in range(n)] for name in MATRIX_BOUNDS}
+
+
+def _failing(up, targets, n: int, entries=None) -> list[tuple[str, int, int]]:
+    """The entries (of ``entries``, default all) whose upper is not proved ≤ the target."""
+    if entries is None:
+        entries = [(name, i, j) for name in MATRIX_BOUNDS for i in range(n) for j in range(n)]
+    return [(name, i, j) for name, i, j in entries if not up[name][i][j] <= arb(targets[name][i][j])]
+
+
+# --------------------------------------------------------------------------------------------------------------
+# coverage
+# --------------------------------------------------------------------------------------------------------------
+def covers(lo: np.ndarray, hi: np.ndarray, root_lo: np.ndarray, root_hi: np.ndarray) -> tuple[bool, str]:
+    """Exactly decide that the boxes [lo_b, hi_b] (B, D) cover the region [root_lo, root_hi], as a binary
+    partition: (True, "") when proved, else (False, where it fails).
+
+    The engine only ever replaces a box by its two halves, so its boxes form a binary space partition: some
+    plane x_d = s has every box on one side (hi_d ≤ s or lo_d ≥ s). Recursively, a region is covered when such
+    a plane splits it with the left boxes covering the left part and the right ones the right part, or when it
+    is one box that contains it. Success proves coverage (float comparisons are exact; boxes may overlap or
+    stick out of the region, which soundness allows; a cover that is not a binary partition, e.g. boxes that
+    straddle every plane, is not recognised: False, conservatively). A plane is found by sorting the boxes by
+    lo_d and taking the first s = lo_d where every box before it ends at or below s: O(B log B) per level.
+    Cheaper and as exact as a volume sum with pairwise disjointness, which costs O(B²) pairs (2·10⁸ at 20000
+    boxes) and would reject the overlaps that soundness allows.
+    """
+    stack = [(np.arange(lo.shape[0]), root_lo.copy(), root_hi.copy())]
+    lo_rows, hi_rows = lo.tolist(), hi.tolist()
+    while stack:
+        idx, rlo, rhi = stack.pop()
+        if idx.size == 0:
+            return False, f"no box covers the region {list(zip(rlo.tolist(), rhi.tolist()))}"
+        if idx.size == 1:  # a leaf (most nodes): plain comparisons, no array calls
+            b = int(idx[0])
+            if all(a <= r for a, r in zip(lo_rows[b], rlo.tolist())) and all(
+                    h >= r for h, r in zip(hi_rows[b], rhi.tolist())):
+                continue
+            return False, f"box {b} does not reach the edges of the region {list(zip(rlo.tolist(), rhi.tolist()))}"
+        if np.any(lo[idx].min(axis=0) > rlo) or np.any(hi[idx].max(axis=0) < rhi):
+            return False, f"the boxes do not reach the edges of the region {list(zip(rlo.tolist(), rhi.tolist()))}"
+        if np.any(np.all(lo[idx] <= rlo, axis=1) & np.all(hi[idx] >= rhi, axis=1)):
+            continue  # one box contains the region (the others are redundant there)
+        found = False
+        for d in range(lo.shape[1]):
+            order = idx[np.argsort(lo[idx, d], kind="stable")]
+            l_s, h_s = lo[order, d], hi[order, d]
+            prefix = np.maximum.accumulate(h_s)
+            # t: first index of a run of equal lo; everything before ends at or below s = lo[t]
+            t = np.flatnonzero((l_s[1:] > l_s[:-1]) & (prefix[:-1] <= l_s[1:]) & (l_s[1:] > rlo[d])
+                               & (l_s[1:] < rhi[d]))
+            if t.size:
+                t0 = int(t[0]) + 1
+                s = l_s[t0]
+                left_hi, right_lo = rhi.copy(), rlo.copy()
+                left_hi[d], right_lo[d] = s, s
+                stack.append((order[:t0], rlo, left_hi))
+                stack.append((order[t0:], right_lo, rhi))
+                found = True
+                break
+        if not found:
+            return False, (f"{idx.size} boxes in the region {list(zip(rlo.tolist(), rhi.tolist()))} admit no "
+                           "splitting plane: not a binary partition of it")
+    return True, ""
+
+
+# --------------------------------------------------------------------------------------------------------------
+# the re-proof
+# --------------------------------------------------------------------------------------------------------------
+def _centre(lo: list[float], hi: list[float]) -> list[float]:
+    return [a + 0.5 * (b - a) for a, b in zip(lo, hi, strict=True)]
+
+
+def reprove(ev: BoxEvaluator, boxes: list[tuple], targets: dict, inside=None, max_depth: int = MAX_DEPTH,
+            box_budget: int = BOX_BUDGET) -> dict:
+    """Prove every entry's upper ``targets[name][i][j]`` on every box: ``boxes`` = [(index, (qlo, qhi, plo,
+    phi))], in the order to try them.
+
+    An entry that fails on a piece is first tried for a refutation: at the piece's centre z (when
+    ``inside(z)``, the real box) the value is evaluated in arb and, if it provably exceeds the target, the
+    bound is refuted with z as the witness. Otherwise the checker bisects the piece (the variable with the
+    largest mean-value width) up to ``max_depth`` and ``box_budget`` pieces per partition box; an entry still
+    failing then is not re-proved. Either way the entry is dropped from the later boxes (it has failed).
+
+    Returns ``unproved`` {(name, i, j): box index}, ``refuted`` {(name, i, j): (box index, z)},
+    ``evaluations`` (enclosures computed, own pieces included), ``bisected`` (partition boxes the checker
+    split), ``seconds``.
+    """
+    t0 = time.perf_counter()
+    n = ev.n
+    open_ = {(m, i, j) for m in MATRIX_BOUNDS for i in range(n) for j in range(n)}
+    unproved: dict[tuple[str, int, int], int] = {}
+    refuted: dict[tuple[str, int, int], tuple[int, list[float]]] = {}
+    evaluations = bisected = 0
+    for b, box in boxes:
+        if not open_:
+            break
+        stack = [(box, None, 0)]
+        used, split = 0, False
+        while stack:
+            # entries: those still failing on the parent piece (the others are proved on all of it)
+            (qlo, qhi, plo, phi), entries, depth = stack.pop()
+            live = sorted(open_) if entries is None else [e for e in entries if e in open_]
+            if not live:
+                continue
+            res = ev.uppers(qlo, qhi, plo, phi, targets, live)
+            used += 1
+            if res is None:
+                failed, score = live, None
+            else:
+                up, score = res
+                failed = _failing(up, targets, n, live)
+            if not failed:
+                continue
+            z = _centre([*qlo, *plo], [*qhi, *phi])
+            if inside is not None and inside(z):
+                d = len(qlo)
+                try:
+                    vals = ev.point([arb(v) for v in z[:d]], [arb(v) for v in z[d:]])
+                except ZeroDivisionError:
+                    vals = None
+                for e in failed if vals is not None else ():
+                    name, i, j = e
+                    if abs(vals[name][i, j]) > arb(targets[name][i][j]):
+                        refuted[e] = (b, z)
+                        open_.discard(e)
+                failed = [e for e in failed if e in open_]
+                if not failed:
+                    continue
+            lo_all, hi_all = [*qlo, *plo], [*qhi, *phi]
+            if score is None or not any(s > 0 for s in score):
+                score = [(h - a) / np.pi for a, h in zip(qlo, qhi, strict=True)] + [0.0] * len(plo)
+            v = int(np.argmax(score))
+            cut = lo_all[v] + 0.5 * (hi_all[v] - lo_all[v])
+            # no float strictly inside (cannot split further), or the bisection's bounds are reached
+            if depth >= max_depth or used + 2 > box_budget or not lo_all[v] < cut < hi_all[v]:
+                for e in failed:
+                    unproved[e] = b
+                    open_.discard(e)
+                continue
+            split = True
+            a_hi, b_lo = list(hi_all), list(lo_all)
+            a_hi[v], b_lo[v] = cut, cut
+            d = len(qlo)
+            stack.append(((lo_all[:d], a_hi[:d], lo_all[d:], a_hi[d:]), failed, depth + 1))
+            stack.append(((b_lo[:d], hi_all[:d], b_lo[d:], hi_all[d:]), failed, depth + 1))
+        evaluations += used
+        bisected += split
+    return {"unproved": unproved, "refuted": refuted, "evaluations": evaluations, "bisected": bisected,
+            "seconds": time.perf_counter() - t0}
+
+
+# --------------------------------------------------------------------------------------------------------------
+# the certificate
+# --------------------------------------------------------------------------------------------------------------
+def _order(doc, q, pi, box_upper, targets) -> np.ndarray:
+    """The order in which to re-prove the boxes: first those holding a witness, then by the largest ratio of
+    a stored box upper to the certificate's; where a bound is wrong this is where it fails, and the entry is
+    then dropped early. Only the order: every box is still proved."""
+    lo = np.concatenate([q[..., 0], pi[..., 0]], axis=1)
+    hi = np.concatenate([q[..., 1], pi[..., 1]], axis=1)
+    prio = np.zeros(q.shape[0])
+    for name in MATRIX_BOUNDS:
+        t = np.asarray(targets[name], dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(t > 0, box_upper[name] / np.where(t > 0, t, 1.0), 0.0)
+        prio = np.maximum(prio, np.nan_to_num(ratio.reshape(ratio.shape[0], -1).max(axis=1), nan=0.0))
+        for row in doc["bounds"][name]["witness"]:
+            for w in row:
+                w = np.asarray(w, dtype=float)
+                if w.shape == (lo.shape[1],):
+                    prio[np.all((lo <= w) & (w <= hi), axis=1)] = np.inf
+    return np.argsort(-prio, kind="stable")
+
+
+def _real_box(doc, arm: ChainArm, r: _Report):
+    """(q ranges, kept parameter indices, real half-widths c_k·π_k) after checking the stored box encloses them."""
+    spec, box = doc["spec"], doc["box"]
+    unc = spec["uncertainty"]
+    n = arm.n
+    q_spec = [unc["q2"]] if "q2" in unc else unc["q"]
+    r.require(len(q_spec) == n - 1 and box["q"] == [list(map(float, v)) for v in q_spec],
+              f"box.q = {box['q']} is not the spec's q ranges {q_spec}")
+    rel = [*unc["mass"], *unc.get("inertia", [0.0] * n), unc.get("payload", 0.0)]
+    par = box["parameters"]
+    # the parameters that can contribute: a zero nominal has a zero radius (c·0) and adds nothing
+    kept = [k for k in range(2 * n + 1) if arm.nominal[k] != 0 or Fraction(rel[k]) * Fraction(arm.nominal[k]) != 0]
+    names = [arm.names[k] for k in kept]
+    r.require(par["names"] == names, f"box.parameters.names = {par['names']} is not the uncertain or nonzero "
+                                     f"parameters {names}")
+    r.require(len(par["nominal"]) == len(names) and len(par["radius"]) == len(names),
+              "box.parameters: nominal and radius need one value per name")
+    half = []
+    for pos, k in enumerate(kept):
+        h = Fraction(rel[k]) * Fraction(arm.nominal[k])
+        half.append(h)
+        if pos >= len(par["radius"]):
+            continue
+        nom, rad = par["nominal"][pos], Fraction(par["radius"][pos])
+        r.require(nom == arm.nominal[k], f"box.parameters.nominal[{pos}] = {nom!r} is not the spec's "
+                                         f"{arm.names[k]} = {arm.nominal[k]!r}")
+        r.require(rad >= h and rad - h <= h * Fraction(1, 2**48),
+                  f"box.parameters.radius[{pos}] = {par['radius'][pos]!r} is not c*{arm.names[k]} = {float(h)!r} "
+                  "rounded outwards")
+    return [tuple(map(Fraction, v)) for v in q_spec], kept, half
+
+
+def _in_real_box(w, q_real, half) -> bool:
+    if len(w) != len(q_real) + len(half):
+        return False
+    x = [Fraction(float(v)) for v in w]
+    return (all(lo <= v <= hi for v, (lo, hi) in zip(x, q_real, strict=False))
+            and all(-h <= v <= h for v, h in zip(x[len(q_real):], half, strict=True)))
+
+
+def _check_bounds(doc, ev: BoxEvaluator, q_real, half, r: _Report) -> None:
+    n, d = ev.n, len(q_real)
+    for name in MATRIX_BOUNDS:
+        b = doc["bounds"][name]
+        shape_ok = all(len(b[key]) == n and all(len(row) == n for row in b[key])
+                       for key in ("upper", "lower", "gap", "witness", "status"))
+        if not r.require(shape_ok, f"bounds.{name}: expected {n}x{n} matrices"):
+            continue
+        for i in range(n):
+            for j in range(n):
+                where = f"bounds.{name}[{i}][{j}]"
+                up, lo, w = b["upper"][i][j], b["lower"][i][j], b["witness"][i][j]
+                r.require(0 <= lo <= up, f"{where}: need 0 <= lower <= upper, got {lo!r}, {up!r}")
+                r.require(b["gap"][i][j] == up - lo, f"{where}: gap {b['gap'][i][j]!r} != upper - lower")
+                if r.require(_in_real_box(w, q_real, half), f"{where}: witness {w} outside the box"):
+                    ctx.prec = PRECISION_BITS
+                    vals = ev.point([arb(float(v)) for v in w[:d]], [arb(float(v)) for v in w[d:]])
+                    _value_check(r, where, up, lo, vals[name][i, j], b["status"][i][j])
+
+
+def _partition(doc, n: int, p: int, r: _Report):
+    """The stored boxes as float arrays (B, n−1) ×2, (B, p) ×2 and the box uppers, or None when malformed."""
+    part = doc["proof"]["partition"]
+    try:
+        q = np.asarray(part["q"], dtype=float)
+        pi = np.asarray(part["delta_pi"], dtype=float)
+        upper = {name: np.asarray(part["upper"][name], dtype=float) for name in MATRIX_BOUNDS}
+    except (ValueError, KeyError) as exc:
+        r.require(False, f"proof.partition: malformed ({exc})")
+        return None
+    B = q.shape[0] if q.ndim == 3 else -1
+    ok = (q.shape == (B, n - 1, 2) and pi.shape == (B, p, 2) and B > 0
+          and all(u.shape == (B, n, n) for u in upper.values()))
+    if not r.require(ok, f"proof.partition: expected q (B, {n - 1}, 2), delta_pi (B, {p}, 2), upper (B, {n}, {n})"):
+        return None
+    finite = np.all(np.isfinite(q)) and np.all(np.isfinite(pi)) and np.all(q[..., 0] <= q[..., 1]) \
+        and np.all(pi[..., 0] <= pi[..., 1])
+    if not r.require(bool(finite), "proof.partition: every box needs finite lo <= hi"):
+        return None
+    r.require(doc["proof"].get("boxes") == B, f"proof.boxes = {doc['proof'].get('boxes')!r} is not the "
+                                              f"{B} boxes stored")
+    return q, pi, upper
+
+
+def _check_xi_gains(doc, r: _Report) -> dict:
+    """ξ, τ, the gains and their consistency for the sound formulations; the holds of each M-matrix test."""
+    xi, bounds, g = doc["xi"], doc["bounds"], doc["gains"]
+    tau = g["tau"]
+    _check_tau(doc, r)
+    holds = {}
+    for f in CHAIN_FORMULATIONS:
+        e, where = xi[f], f"xi.{f}"
+        B = e["B"]
+        r.require(B == bounds[SOUND_BOUND[f]]["upper"], f"{where}.B is not bounds.{SOUND_BOUND[f]}.upper")
+        r.require(e["matrix"] == exact_float(shifted_identity_minus(B)), f"{where}.matrix is not I - B")
+        r.require(e["tau"]["value"] == tau, f"{where}.tau.value != gains.tau")
+        r.require(e["tau"]["matrix"] == exact_float(shifted_identity_minus(B, tau)),
+                  f"{where}.tau.matrix is not tau I - B")
+        holds[f] = _check_m(r, f"{where}.m_matrix", e["m_matrix"], B, 1.0)
+        holds[f + ".tau"] = _check_m(r, f"{where}.tau.m_matrix", e["tau"]["m_matrix"], B, tau)
+        pd, _ = symmetric_pd_test(shifted_identity_minus(B))
+        r.require(e["symmetric_pd"]["holds"] == pd, f"{where}.symmetric_pd.holds should be {pd}")
+    r.require(g["M_inv_upper"] == bounds["M_inv"]["upper"], "gains.M_inv_upper is not bounds.M_inv.upper")
+    r.require(g["slope"] == doc["spec"]["controller"]["tanh_slope"], "gains.slope is not the spec's tanh_slope")
+    decided_by = _decided_by(holds)
+    r.require(g["decided_by"] == decided_by, f"gains.decided_by = {g['decided_by']!r}: the numbers decide "
+                                             f"{decided_by!r}")
+    chosen = doc["spec"]["controller"]["formulation"]
+    expected = chosen if chosen is not None else decided_by
+    r.require(g["default_formulation"] == expected, f"gains.default_formulation = {g['default_formulation']!r}: "
+                                                    f"should be {expected!r} (the spec's choice, else decided_by)")
+    _check_gain_entries(doc, holds, r, CHAIN_FORMULATIONS)
+    return holds
+
+
+def examine(doc) -> tuple[list[str], dict]:
+    """(failures, what was re-proved) of a loaded chain certificate."""
+    info: dict = {"boxes": 0, "evaluations": 0, "bisected": 0, "seconds": 0.0, "reproved": 0, "entries": 0}
+    errors = schema_errors(doc)
+    if errors:
+        return errors, info
+    ctx.prec = PRECISION_BITS
+    r = _Report()
+    r.require(doc["sha256"] == certificate_hash(doc), "sha256 does not match the content (edited by hand?)")
+    r.require(doc["spec_sha256"] == _spec_hash(doc["spec"]), "spec_sha256 does not match the spec")
+    arm = ChainArm.from_spec(doc["spec"])
+    n = arm.n
+    q_real, kept, half = _real_box(doc, arm, r)
+    if r.failures:
+        return r.failures, info
+    ev = BoxEvaluator(arm, kept)
+    _check_bounds(doc, ev, q_real, half, r)
+    holds = _check_xi_gains(doc, r)
+    expected = _expected_verdict(doc, holds)
+    r.require(doc["verdict"] == expected, f"verdict {doc['verdict']!r} does not follow from the numbers "
+                                          f"(expected {expected!r})")
+    stored = _partition(doc, n, len(kept), r)
+    if stored is None:
+        return r.failures, info
+    q, pi, box_upper = stored
+    targets = {name: doc["bounds"][name]["upper"] for name in MATRIX_BOUNDS}
+    for name in MATRIX_BOUNDS:
+        over = np.argwhere(box_upper[name] > np.asarray(targets[name], dtype=float)[None])
+        r.require(over.size == 0, f"proof.partition.upper.{name}: box {over[0][0] if over.size else ''} stores an "
+                                  f"upper above the certificate's bounds.{name}.upper")
+    # coverage of the real box: the stored root (box.q × ±radius) encloses it (checked above), so it suffices
+    # that the partition covers the stored root
+    radius = np.asarray(doc["box"]["parameters"]["radius"], dtype=float)
+    root_lo = np.concatenate([np.asarray(doc["box"]["q"], dtype=float)[:, 0], -radius])
+    root_hi = np.concatenate([np.asarray(doc["box"]["q"], dtype=float)[:, 1], radius])
+    ok, why = covers(np.concatenate([q[..., 0], pi[..., 0]], axis=1), np.concatenate([q[..., 1], pi[..., 1]], axis=1),
+                     root_lo, root_hi)
+    r.require(ok, f"proof.partition does not cover the box: {why}")
+    info["boxes"] = int(q.shape[0])
+    if not ok:
+        return r.failures, info
+    boxes = [(int(b), (q[b, :, 0].tolist(), q[b, :, 1].tolist(), pi[b, :, 0].tolist(), pi[b, :, 1].tolist()))
+             for b in _order(doc, q, pi, box_upper, targets)]
+    res = reprove(ev, boxes, targets, inside=lambda z: _in_real_box(z, q_real, half))
+    for (name, i, j), (b, z) in sorted(res["refuted"].items()):
+        r.require(False, f"bounds.{name}[{i}][{j}]: upper {targets[name][i][j]!r} is exceeded at {z} (in "
+                         f"proof.partition box {b}, evaluated in arb): refuted")
+    for (name, i, j), b in sorted(res["unproved"].items()):
+        r.require(False, f"bounds.{name}[{i}][{j}]: upper {targets[name][i][j]!r} not re-proved on "
+                         f"proof.partition box {b} (own enclosure above it after bisecting to depth {MAX_DEPTH} "
+                         f"or {BOX_BUDGET} pieces)")
+    failed = len(res["unproved"]) + len(res["refuted"])
+    info.update(evaluations=res["evaluations"], bisected=res["bisected"], seconds=round(res["seconds"], 3),
+                entries=4 * n * n, reproved=4 * n * n - failed)
+    return r.failures, info
+
+
+def summary(info: dict) -> str:
+    """What the re-proof did, for the ``valid`` line."""
+    return (f"{info['reproved']} of {info['entries']} upper bounds re-proved in arb on {info['boxes']} partition "
+            f"boxes covering the box (exact binary-partition check); {info['bisected']} boxes bisected further by "
+            f"the checker ({info['evaluations']} enclosures, {info['seconds']:.1f} s)")
+
+
+def rederive(doc) -> list[str]:
+    """``--rederive``: the producer's engine again (:func:`verify.pipeline.chain_bounds`, CasADi); every stored
+    upper must be at least the recomputed one."""
+    from .pipeline import chain_bounds  # the producer: only for this optional check
+    from .spec import SpecError, spec_from_dict
+
+    try:
+        spec = spec_from_dict(doc["spec"])
+    except SpecError as exc:
+        return [f"spec: {exc}"]
+    fresh = chain_bounds(spec)
+    out = []
+    for name, b in fresh.bounds.items():
+        stored, ours = doc["bounds"][name]["upper"], np.asarray(b.upper, dtype=float)
+        for i in range(len(stored)):
+            for j in range(len(stored)):
+                if not stored[i][j] >= ours[i][j]:
+                    out.append(f"rederive: bounds.{name}[{i}][{j}]: stored upper {stored[i][j]!r} is below the "
+                               f"recomputed {float(ours[i][j])!r}")
+    return out
