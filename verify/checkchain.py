@@ -647,16 +647,16 @@ def summary(info: dict) -> str:
 
 
 def rederive(doc) -> list[str]:
-    """``--rederive``: the producer's engine again (:func:`verify.pipeline.chain_bounds`, CasADi); every stored
+    """``--rederive``: the producer's engine again (:func:`verify.bnb.bound_spec`, CasADi); every stored
     upper must be at least the recomputed one."""
-    from .pipeline import chain_bounds  # the producer: only for this optional check
+    from .bnb import bound_spec  # the producer: only for this optional check
     from .spec import SpecError, spec_from_dict
 
     try:
         spec = spec_from_dict(doc["spec"])
     except SpecError as exc:
         return [f"spec: {exc}"]
-    fresh = chain_bounds(spec)
+    fresh = bound_spec(spec)
     out = []
     for name, b in fresh.bounds.items():
         stored, ours = doc["bounds"][name]["upper"], np.asarray(b.upper, dtype=float)
