@@ -265,6 +265,20 @@ def _check_m(r: _Report, where: str, m: dict, B, tau: float) -> bool | None:
     return None
 
 
+def _check_xi_entry(r: _Report, where: str, e: dict, B, tau: float) -> tuple[bool | None, bool | None]:
+    """One ``xi.<f>`` entry for its bound matrix B: ξ = I − B and τI − B exact, the M-matrix answers re-checked
+    (returned: holds at τ = 1 and at τ), the symmetric-PD answer exact. Any n."""
+    r.require(e["matrix"] == exact_float(shifted_identity_minus(B)), f"{where}.matrix is not I - B")
+    r.require(e["tau"]["value"] == tau, f"{where}.tau.value != gains.tau")
+    r.require(e["tau"]["matrix"] == exact_float(shifted_identity_minus(B, tau)),
+              f"{where}.tau.matrix is not tau I - B")
+    holds = _check_m(r, f"{where}.m_matrix", e["m_matrix"], B, 1.0)
+    holds_tau = _check_m(r, f"{where}.tau.m_matrix", e["tau"]["m_matrix"], B, tau)
+    pd, _ = symmetric_pd_test(shifted_identity_minus(B))
+    r.require(e["symmetric_pd"]["holds"] == pd, f"{where}.symmetric_pd.holds should be {pd}")
+    return holds, holds_tau
+
+
 def _paper_B(doc, arm: PointMassArm, real_box, r: _Report):
     """Check the paper_procedure numbers against a rigorous evaluation; return the B they imply (floats)."""
     pp = doc["paper_procedure"]
@@ -315,14 +329,7 @@ def _check_xi(doc, arm: PointMassArm, real_box, r: _Report) -> dict[str, bool | 
                     r.require(abs(paper_B[i][j] - B[i][j]) < B_REL_TOL * max(1.0, abs(B[i][j])),
                               f"{where}.B[{i}][{j}] = {B[i][j]!r} is not |dG(w)| |Mo(pi/2)| = "
                               f"{paper_B[i][j].str(15)}")
-        r.require(e["matrix"] == exact_float(shifted_identity_minus(B)), f"{where}.matrix is not I - B")
-        r.require(e["tau"]["value"] == tau, f"{where}.tau.value != gains.tau")
-        r.require(e["tau"]["matrix"] == exact_float(shifted_identity_minus(B, tau)),
-                  f"{where}.tau.matrix is not tau I - B")
-        holds[f] = _check_m(r, f"{where}.m_matrix", e["m_matrix"], B, 1.0)
-        holds[f + ".tau"] = _check_m(r, f"{where}.tau.m_matrix", e["tau"]["m_matrix"], B, tau)
-        pd, _ = symmetric_pd_test(shifted_identity_minus(B))
-        r.require(e["symmetric_pd"]["holds"] == pd, f"{where}.symmetric_pd.holds should be {pd}")
+        holds[f], holds[f + ".tau"] = _check_xi_entry(r, where, e, B, tau)
     return holds
 
 

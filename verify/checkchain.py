@@ -42,15 +42,15 @@ from .check import (
     MATRIX_BOUNDS,
     SOUND_BOUND,
     _check_gain_entries,
-    _check_m,
     _check_tau,
+    _check_xi_entry,
     _decided_by,
     _expected_verdict,
     _Report,
     _spec_hash,
     _value_check,
 )
-from .exact import exact_float, exact_inverse, m_matrix_test, shifted_identity_minus, symmetric_pd_test
+from .exact import exact_inverse, m_matrix_test, shifted_identity_minus
 from .schema import schema_errors
 
 __all__ = ["BoxEvaluator", "covers", "examine", "reprove", "summary"]
@@ -561,14 +561,7 @@ def _check_xi_gains(doc, r: _Report) -> dict:
         e, where = xi[f], f"xi.{f}"
         B = e["B"]
         r.require(B == bounds[SOUND_BOUND[f]]["upper"], f"{where}.B is not bounds.{SOUND_BOUND[f]}.upper")
-        r.require(e["matrix"] == exact_float(shifted_identity_minus(B)), f"{where}.matrix is not I - B")
-        r.require(e["tau"]["value"] == tau, f"{where}.tau.value != gains.tau")
-        r.require(e["tau"]["matrix"] == exact_float(shifted_identity_minus(B, tau)),
-                  f"{where}.tau.matrix is not tau I - B")
-        holds[f] = _check_m(r, f"{where}.m_matrix", e["m_matrix"], B, 1.0)
-        holds[f + ".tau"] = _check_m(r, f"{where}.tau.m_matrix", e["tau"]["m_matrix"], B, tau)
-        pd, _ = symmetric_pd_test(shifted_identity_minus(B))
-        r.require(e["symmetric_pd"]["holds"] == pd, f"{where}.symmetric_pd.holds should be {pd}")
+        holds[f], holds[f + ".tau"] = _check_xi_entry(r, where, e, B, tau)
     r.require(g["M_inv_upper"] == bounds["M_inv"]["upper"], "gains.M_inv_upper is not bounds.M_inv.upper")
     r.require(g["slope"] == doc["spec"]["controller"]["tanh_slope"], "gains.slope is not the spec's tanh_slope")
     decided_by = _decided_by(holds)
