@@ -5,8 +5,8 @@ the simulation (as python -m sim; kept in DIR/sim/). Every input (spec, referenc
 folder, --out) is checked before the first long step, and the certificate is written only once the simulation
 has succeeded. Writes DIR/report.html and DIR/report.pdf atomically.
 
-Exit codes: 0 written; 1 a computation failed (undecided certificate, integrator failure); 2 bad input (one line
-on stderr, nothing written).
+Exit codes: 0 written (an undecided certificate too: its report says so); 1 a computation failed (no finite bound
+within the budget, integrator failure); 2 bad input (one line on stderr, nothing written).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from rich.console import Console
 from reports.content import has_gains
 from reports.data import ReportInputError, load_certificate_file, load_sim
 from verify.cli import OneLineParser, command_name, writable_dir
-from verify.spec import SpecError, load_spec, require_paper_class, spec_sha256
+from verify.spec import SpecError, load_spec, spec_sha256
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out
     start = time.perf_counter()
     try:
-        spec = require_paper_class(load_spec(args.spec))
+        spec = load_spec(args.spec)  # any arm: the two-link or the n-link engine, as verify.certify chooses
         cert = load_certificate_file(args.cert) if args.cert else None
         if cert is not None and cert["spec_sha256"] != spec_sha256(spec):
             if args.spec:

@@ -17,11 +17,43 @@ import numpy as np
 from verify.certificate import JSONReadError, read_json
 from verify.trust import CertificateRefused, checked_certificate
 
-__all__ = ["ReportInputError", "SimData", "RUN_ARRAYS", "load_certificate_file", "load_sim"]
+__all__ = ["ReportInputError", "SimData", "RUN_ARRAYS", "load_certificate_file", "load_sim", "n_joints",
+           "case_label", "torque_floor_of"]
 
 RUN_ARRAYS = ("t", "q", "qdot", "r", "rdot", "rddot", "e", "s", "u", "K", "ee", "ee_ref")
-_RUN_KEYS = ("name", "controller", "trajectory", "mass_scale", "in_certified_box", "INE", "INU", "peak_torque",
-             "reach_time", "reachability_violations")
+_JOINT_ARRAYS = ("q", "qdot", "r", "rdot", "rddot", "e", "s", "u", "K")  # (N, n); t is (N,), ee, ee_ref (N, 2)
+_RUN_KEYS = ("name", "controller", "trajectory", "in_certified_box", "INE", "INU", "peak_torque", "reach_time",
+             "reachability_violations")
+_JOINT_KEYS = ("peak_torque", "reach_time")  # per-joint lists: length n
+
+
+def n_joints(cert: dict[str, Any]) -> int:
+    """The number of joints of the certificate's arm (either spec layout)."""
+    arm = cert["spec"]["arm"]
+    return len(arm["link"]) if "link" in arm else len(arm["lengths"])
+
+
+def mass_label(scale: float) -> str:
+    """A mass case as the paper names it: 0 -> "nominal", 0.27 -> "+27 %"."""
+    return "nominal" if scale == 0 else f"{100 * scale:+g} %"
+
+
+def case_label(run: dict[str, Any]) -> str:
+    """The parameter point of a run in words: the paper's mass case where the run has one, else its case name."""
+    return mass_label(run["mass_scale"]) if "mass_scale" in run else str(run["case"])
+
+
+def torque_floor_of(metrics: dict[str, Any], run: dict[str, Any], reading: str = "INU") -> float | None:
+    """The torque floor of a run in one INU reading: the reference entry of its trajectory (and of its mass case
+    or parameter case, where the entry names one)."""
+    best = None
+    for ref in metrics["reference"]:
+        if ref.get("trajectory") != run["trajectory"]:
+            continue
+        if any(key in ref and ref[key] != run.get(key) for key in ("mass_scale", "case")):
+            continue
+        best = ref.get(reading)
+    return best
 
 
 class ReportInputError(ValueError):
@@ -77,10 +109,20 @@ def load_sim(folder: str | Path, cert: dict[str, Any] | None = None) -> SimData:
             got = _get(metrics, key, str(path))
             if got != want:
                 raise ReportInputError(f"{path}: {key} = {str(got)[:16]}...: not the certificate's ({want[:16]}...)")
+    n = metrics.get("n_joints", n_joints(cert) if cert is not None else None)
+    if cert is not None and n != n_joints(cert):
+        raise ReportInputError(f"{path}: n_joints = {n}: the certificate's arm has {n_joints(cert)} joints")
     data = SimData(folder, metrics)
     for i, run in enumerate(runs):
+        where = f"{path}: runs[{i}]"
         for key in _RUN_KEYS:
-            _get(run, key, f"{path}: runs[{i}]")
+            _get(run, key, where)
+        if "mass_scale" not in run and "case" not in run:
+            raise ReportInputError(f"{where}: missing field case (or mass_scale)")
+        n = len(run["peak_torque"]) if n is None else n
+        for key in _JOINT_KEYS:
+            if not isinstance(run[key], list) or len(run[key]) != n:
+                raise ReportInputError(f"{where}: {key} = {json.dumps(run[key])[:40]}: expected {n} values")
         npz = folder / f"{run['name']}.npz"
         try:
             with np.load(npz) as z:
@@ -90,9 +132,11 @@ def load_sim(folder: str | Path, cert: dict[str, Any] | None = None) -> SimData:
         missing = [k for k in RUN_ARRAYS if k not in arrays]
         if missing:
             raise ReportInputError(f"{npz}: missing array {missing[0]}")
-        n = arrays["t"].shape[0]
+        samples = arrays["t"].shape[0]
         for k, a in arrays.items():
-            if a.shape[0] != n or not np.all(np.isfinite(a)):
-                raise ReportInputError(f"{npz}: array {k} has shape {a.shape} or non-finite values (t has {n})")
+            want = (samples,) if k == "t" else (samples, n) if k in _JOINT_ARRAYS else (samples, 2)
+            if a.shape != want or not np.all(np.isfinite(a)):
+                raise ReportInputError(f"{npz}: array {k} has shape {a.shape} (expected {want}) or non-finite "
+                                       "values")
         data.runs[run["name"]] = arrays
     return data

@@ -1,7 +1,7 @@
 """Number and cell formatting shared by every section, so the HTML and the PDF print the same strings.
 
-A table cell is a string, or ``{"m": [[a, b], [c, d]]}`` for a matrix, or ``{"s": text, "c": css class}`` for a
-flagged string (the class marks findings: ``ok``, ``bad``, ``undecided``).
+A table cell is a string, or ``{"m": [[a, b], [c, d]]}`` for a matrix (any size), or ``{"s": text, "c": css
+class}`` for a flagged string (the class marks findings: ``ok``, ``bad``, ``undecided``).
 """
 
 from __future__ import annotations
@@ -45,10 +45,10 @@ def angle(x: float) -> str:
     return num(x, 5)
 
 
-def mat(m: Any, sig: int = 4) -> dict[str, Any]:
-    """A 2x2 matrix cell."""
+def mat(m: Any, sig: int = 4, n: int = 2) -> dict[str, Any]:
+    """A matrix cell (any size); ``None`` is an n×n matrix of dashes (nothing to show)."""
     if m is None:
-        return {"m": [["-", "-"], ["-", "-"]]}
+        return {"m": [["-"] * n for _ in range(n)]}
     return {"m": [[num(v, sig) for v in row] for row in m]}
 
 

@@ -1,4 +1,5 @@
-"""TEST FIXTURE ONLY: a synthetic certificate and a synthetic simulation shaped as in notes/CONTRACTS.md.
+"""TEST FIXTURE ONLY: a synthetic certificate and a synthetic simulation shaped as in notes/CONTRACTS.md, and
+for n joints a real chain certificate (reduced budget) with a synthetic n-joint simulation (s2_contract layout).
 
 The numbers are made up (plausible magnitudes, internally consistent metrics) so that the report can be built
 and checked without running the verifier or the simulator. Nothing here is a result, and ``verify.check``
@@ -8,6 +9,8 @@ certificate schema (tests/test_fixtures.py).
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import json
 import math
 from pathlib import Path
@@ -18,9 +21,9 @@ import numpy as np
 from sim.metrics import mass_tag
 from verify.certificate import SCHEMA_VERSION, seal, software_versions
 from verify.model import forward_kinematics, inverse_kinematics
-from verify.spec import default_spec, spec_sha256, spec_to_dict
+from verify.spec import default_spec, spec_from_dict, spec_sha256, spec_to_dict
 
-__all__ = ["fixture_certificate", "fixture_sim"]
+__all__ = ["fixture_certificate", "fixture_sim", "chain_certificate", "fixture_sim_chain"]
 
 
 def _m(a: float, b: float, c: float, d: float) -> list[list[float]]:
@@ -145,5 +148,89 @@ def fixture_sim(folder: Path, cert: dict[str, Any], dt: float = 0.01) -> dict[st
                 })
     metrics = {"spec_sha256": cert["spec_sha256"], "certificate_sha256": cert["sha256"], "runs": runs,
                "reference": reference}
+    (folder / "metrics.json").write_text(json.dumps(metrics, indent=1), encoding="utf-8")
+    return metrics
+
+
+# --- n joints: a real chain certificate (cached) and a synthetic simulation in the layout of s2_contract.md ------
+@functools.cache
+def chain_certificate(path: str, max_boxes: int, q: tuple[tuple[float, float], ...] | None = None) -> dict[str, Any]:
+    """The real certificate of the n-link engine for the spec at ``path`` with a reduced bound budget (and, given
+    ``q``, narrower q ranges): a test copy of the spec, certified as ``python -m verify.bounds`` does."""
+    from verify.pipeline import certify_chain
+    from verify.spec import load_spec
+
+    spec = load_spec(path)
+    spec = dataclasses.replace(spec, bounds=dataclasses.replace(spec.bounds, max_boxes=max_boxes))
+    if q is not None:
+        spec = dataclasses.replace(spec, uncertainty=dataclasses.replace(spec.uncertainty, q=q))
+    return certify_chain(spec)
+
+
+def _tip(lengths: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Forward kinematics of a planar chain: the tip (N, 2) for joint angles q (N, n), absolute θ_i = Σ_{k≤i} q_k."""
+    theta = np.cumsum(q, axis=1)
+    return np.stack([np.cos(theta) @ lengths, np.sin(theta) @ lengths], axis=1)
+
+
+def _cases(cert: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """Nominal and the two extreme vertices of the certificate's parameter box (π at physical values)."""
+    p = cert["box"]["parameters"]
+    nom, rad = np.asarray(p["nominal"]), np.asarray(p["radius"])
+    return {name: dict(zip(p["names"], (nom + sign * rad).tolist(), strict=True))
+            for name, sign in (("nominal", 0.0), ("vertex-high", 1.0), ("vertex-low", -1.0))}
+
+
+def fixture_sim_chain(folder: Path, cert: dict[str, Any], dt: float = 0.01) -> dict[str, Any]:
+    """Write a synthetic n-joint simulation of a chain certificate into ``folder`` (per-joint arrays (N, n),
+    per-joint metrics of length n, each run naming its case, π and φ, top-level n_joints); return the metrics.
+    The proposed controller runs only where the certificate has feasible gains, as in ``sim``."""
+    spec = spec_from_dict(cert["spec"])
+    n = spec.arm.n
+    lengths = np.asarray(spec.arm.lengths)
+    lam = np.asarray(spec.controller.lambda_)
+    delta = spec.controller.delta
+    g = cert["gains"]
+    proposed = g["default_formulation"] is not None and g["formulations"][g["default_formulation"]]["feasible"]
+    controllers = [c for c in spec.simulation.controllers if c != "proposed" or proposed]
+    skipped = {} if proposed else {"proposed": f"not run: the certificate is {cert['verdict']}, no feasible gains"}
+    phi = {**{f"b{i + 1}": k.viscous for i, k in enumerate(spec.arm.links)},
+           **{f"f{i + 1}": k.coulomb for i, k in enumerate(spec.arm.links)}}
+    mid = np.array([0.0, *(0.5 * (lo + hi) for lo, hi in spec.uncertainty.q)])
+    folder.mkdir(parents=True, exist_ok=True)
+    runs, reference = [], []
+    for ti, traj in enumerate(spec.trajectory):
+        t = np.arange(0.0, traj.tf + dt / 2, dt)
+        w = 2 * np.pi * t / traj.tf
+        r = mid + 0.2 * np.sin(w[:, None] + np.arange(n)[None, :])  # inside the q ranges of the fixture's specs
+        rdot = np.gradient(r, t, axis=0)
+        rddot = np.gradient(rdot, t, axis=0)
+        u_ref = 5 * rddot + 0.5 * rdot + 3.0
+        reference.append({"trajectory": traj.name, "INU": float(np.trapezoid(np.linalg.norm(u_ref, axis=1), t))})
+        for ci, ctl in enumerate(controllers):
+            for ki, (case, pi) in enumerate(_cases(cert).items()):
+                rate = 6.0 + 2 * ci + ki + ti
+                e = 0.05 * np.exp(-rate * t)[:, None] * np.ones(n) + 1e-5 * (1 + ci) * np.sin(7 * t)[:, None]
+                q = r + e
+                s = np.gradient(e, t, axis=0) + lam * e
+                u = (1 + 0.1 * ki) * u_ref + (3 + ci) * np.tanh(50 * s)
+                K = 4 + 0.8 * ci + np.abs(rdot) + 0.2 * np.abs(rddot)
+                name = f"{ctl}-{traj.name}-{case}"
+                np.savez(folder / f"{name}.npz", t=t, q=q, qdot=rdot + np.gradient(e, t, axis=0), r=r, rdot=rdot,
+                         rddot=rddot, e=e, s=s, u=u, K=K, ee=_tip(lengths, q), ee_ref=_tip(lengths, r))
+                inside = np.abs(s) <= delta
+                runs.append({
+                    "name": name, "controller": ctl, "trajectory": traj.name, "case": case, "pi": pi, "phi": phi,
+                    "in_certified_box": True, "parameters_in_box": True, "q_in_box": True,
+                    "INE": float(np.trapezoid(np.linalg.norm(e, axis=1), t)),
+                    "INU": float(np.trapezoid(np.linalg.norm(u, axis=1), t)),
+                    "peak_torque": [float(v) for v in np.max(np.abs(u), axis=0)],
+                    "reach_time": [float(t[np.argmax(inside[:, j])]) if inside[:, j].any() else None
+                                   for j in range(n)],
+                    "reachability_violations": 0 if ctl == "proposed" else 2 * ci + ki,
+                    "violations": [], "integrator": {"fixture": True},
+                })
+    metrics = {"spec_sha256": cert["spec_sha256"], "certificate_sha256": cert["sha256"], "n_joints": n,
+               "runs": runs, "reference": reference, "skipped": skipped}
     (folder / "metrics.json").write_text(json.dumps(metrics, indent=1), encoding="utf-8")
     return metrics

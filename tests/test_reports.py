@@ -24,9 +24,9 @@ import pytest
 from report_fixture import fixture_certificate, fixture_sim
 
 from reports import load_sim, render_report
-from reports.claims import paper_claims
 from reports.content import VERDICT_LABEL
 from reports.fmt import num
+from reports.paper import paper_claims
 from verify.certificate import seal
 
 ROOT = Path(__file__).resolve().parents[1]

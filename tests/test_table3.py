@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from certdoc import document
 
-from reports.claims import paper_claims
 from reports.data import SimData
+from reports.paper import paper_claims
 from sim import prepare, reference, run_sweep, torque_floor
 from sim.metrics import INU_READINGS
 from verify.model import ArmModel

@@ -57,7 +57,8 @@
         b.reason
         parbreak()
         grid(columns: (auto, 1fr), column-gutter: 8pt, row-gutter: 4pt,
-          strong("Uncertainty"), b.uncertainty, strong("Formulations"), b.formulation)
+          strong("Uncertainty"), b.uncertainty, strong("Formulations"), b.formulation,
+          ..if b.at("known", default: none) != none { (strong("What is known"), b.known) } else { () })
       })
       tbl(b.table)
     } else if b.kind == "p" {
@@ -65,7 +66,7 @@
     } else if b.kind == "table" {
       tbl(b)
     } else if b.kind == "figure" {
-      figure(image("fig/" + b.name + ".svg", width: if b.name == "frontier" { 62% } else { 100% }),
+      figure(image("fig/" + b.name + ".svg", width: if b.name in ("frontier", "margin") { 62% } else { 100% }),
              caption: b.caption)
     } else if b.kind == "code" {
       [Reproduce this report:]

@@ -1,4 +1,8 @@
-"""Section 6, "The paper and this analysis": each claim and equation of the paper, checked against the data.
+"""Everything about the paper, in one place: its Table I beside this analysis, its Table III beside the runs, and
+the section "The paper and this analysis" (each claim and equation of the paper, checked against the data).
+
+:mod:`reports.content` adds these only when the spec is the paper's design (:func:`verify.paper.is_paper_design`);
+any other arm gets a report about that arm alone.
 
 Every finding is computed here from the certificate, the simulation and the Lagrangian model; the only typed
 numbers are the paper's own (Table I), which are what is being checked. A row is
@@ -15,14 +19,16 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from reports.fmt import flag, num, pct, sci, vec
+from reports.data import torque_floor_of
+from reports.fmt import angle, flag, mat, num, para, pct, sci, table, vec
 from sim.metrics import INU_READINGS
 from verify.certificate import maximum_text, undecided_maxima
 from verify.model import ArmModel
 from verify.paper import TABLE1, TABLE3, is_paper_design
 from verify.spec import spec_from_dict
 
-__all__ = ["PAPER_TABLE1", "PAPER_UNCERTAINTY", "paper_claims"]
+__all__ = ["PAPER_TABLE1", "PAPER_UNCERTAINTY", "paper_claims", "paper_design", "paper_table3",
+           "paper_section"]
 
 # The paper's Table I, as printed: the claims under test.
 PAPER_TABLE1 = {"M_o": [[12.0, 1.0], [1.0, 1.0]], **TABLE1}  # G = Mo^-1 with Mo at q2 = π/2; ΔG, |M^-1| as printed
@@ -348,3 +354,72 @@ def paper_claims(cert: dict[str, Any], sim: Any) -> list[Row]:
     rows += _sliding_rows(sim, spec)
     return rows
 
+
+
+def _mo_half_pi(cert: dict[str, Any]) -> list[list[float]]:
+    """Mo at q2 = π/2 from the spec (point masses: m11 = L1²(M1+M2) + L2²M2, m12 = m22 = L2²M2)."""
+    (L1, L2), (M1, M2) = cert["spec"]["arm"]["lengths"], cert["spec"]["arm"]["masses"]
+    return [[L1**2 * (M1 + M2) + L2**2 * M2, L2**2 * M2], [L2**2 * M2, L2**2 * M2]]
+
+
+def paper_design(cert: dict[str, Any], gains_label: str) -> list[dict[str, Any]]:
+    """The design beside the paper's Table I (a paragraph and a table); ``gains_label``: which gains are used."""
+    spec, pp, bounds = cert["spec"], cert["paper_procedure"], cert["bounds"]
+    arm, unc, ctl = spec["arm"], spec["uncertainty"], spec["controller"]
+    g = cert["gains"]
+    rows = [
+        ["M̃1, M̃2 (nominal masses)", "10 kg, 1 kg", f"{arm['masses'][0]:g} kg, {arm['masses'][1]:g} kg"],
+        ["L1, L2", "1 m", f"{arm['lengths'][0]:g} m, {arm['lengths'][1]:g} m"],
+        ["δm1", "0.27 M̃1", f"|δm1| ≤ {unc['mass'][0]:g} M̃1"],
+        ["δm2", "0.27 M̃2", f"|δm2| ≤ {unc['mass'][1]:g} M̃2"],
+        ["q2 range of the bounds", "[0, π] (step 2)", f"[{angle(unc['q2'][0])}, {angle(unc['q2'][1])}] rad"],
+        ["λ1, λ2", "5", ", ".join(f"{v:g}" for v in ctl["lambda"])],
+        ["η1, η2", "0.01", ", ".join(f"{v:g}" for v in ctl["eta"])],
+        ["tanh slope (eq 26)", "1000", f"{ctl['tanh_slope']:g}"],
+        ["boundary layer δ, τ = tanh(slope·δ)", "-", f"δ = {g['boundary_layer']:g}, τ = {num(g['tau'], 6)}"],
+        ["formulation of the gains", "paper", gains_label],
+        ["G = Mo⁻¹ (q2 = π/2)", {"m": [["12", "1"], ["1", "1"]], "sup": "-1"},
+         {**mat(_mo_half_pi(cert)), "sup": "-1"}],
+        ["ΔG (paper's procedure)", mat(PAPER_TABLE1["delta_G"]), mat(pp["delta_G"])],
+        ["sup |ΔG| over the box (sound)", "-", mat(bounds["delta_G"]["upper"])],
+        ["|M⁻¹| (paper's procedure)", mat(PAPER_TABLE1["M_inv_abs"]), mat(pp["M_inv_abs"])],
+        ["sup |M⁻¹| over the box (sound)", "-", mat(bounds["M_inv"]["upper"])],
+    ]
+    return [
+        para("The design under analysis, beside the paper's Table I. The paper's procedure evaluates ΔG with Mo "
+             "frozen at q2 = π/2 at the maximiser of ‖ΔG‖₂; the sound suprema are entrywise over the whole box, "
+             "with Mo at the same q2."),
+        table("tab-design", "The design (analogue of the paper's Table I)", ["Parameter", "Paper (Table I)",
+                                                                             "This analysis"], rows),
+    ]
+
+
+def paper_table3(sim: Any) -> list[dict[str, Any]]:
+    """The paper's Table III as printed beside the measured runs of the same reference and mass case."""
+    runs = {m["controller"]: m for m in sim.run_meta()
+            if m["trajectory"] == TABLE3["trajectory"] and m.get("mass_scale") == TABLE3["mass_scale"]}
+    rows = []
+    for ctl, printed in TABLE3["controllers"].items():
+        m = runs.get(ctl, {})
+        floors = {k: torque_floor_of(sim.metrics, m, k) if m else None for k in ("INU", "INU_L2")}
+        rows.append([ctl, f"{printed['INE']:g}", num(m.get("INE")), f"{printed['INU']:g}", num(m.get("INU")),
+                     num(floors["INU"]), num(m.get("INU_L2")), num(floors["INU_L2"]), f"{printed['peak']:g}",
+                     num(max(m["peak_torque"])) if m else "-"])
+    return [
+        para(f"The paper's Table III as printed beside this analysis ({TABLE3['trajectory']}, nominal masses: "
+             "the paper names no reference; it discusses the table with the first scenario). INU is given in two "
+             "readings with the torque floor of each: ∫‖u‖₂ dt, the paper's definition read literally, and the "
+             "signal 2-norm (∫‖u‖₂² dt)^½. Nothing is tuned to the printed numbers."),
+        table("tab-table3", "The paper's Table III beside the measured runs", [
+            "Controller", "INE (paper)", "INE", "INU (paper)", "∫‖u‖₂ dt", "Floor", "(∫‖u‖₂² dt)^½", "Floor",
+            "Peak (paper)", "Peak"], rows),
+    ]
+
+
+def paper_section(cert: dict[str, Any], sim: Any) -> dict[str, Any]:
+    """The section "The paper and this analysis": every checked claim of the paper with its finding."""
+    return {"id": "paper", "title": "The paper and this analysis", "blocks": [
+        para("Each statement of the paper that this analysis checked, with what was found; every finding is "
+             "computed from the model, the certificate and the simulation of this report."),
+        table("tab-claims", "The paper's claims and equations, checked",
+              ["Item", "The paper", "This analysis", "Finding"], paper_claims(cert, sim), widths=[3, 4, 7, 4])]}
