@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from reports.data import ReportInputError, SimData
+from reports.data import ReportInputError, SimData, case_label
 from reports.fmt import flag, num, para, table
 
 __all__ = ["load_campaign", "campaign_section", "campaign_figures"]
@@ -49,7 +49,8 @@ def load_campaign(folder: str | Path) -> dict[str, Any]:
 def _named_cases(sim: SimData | None, summary: dict[str, Any]) -> list[list[Any]]:
     if sim is None:
         return []
-    return [[f"named case: masses {100 * m['mass_scale']:+g} %", num(m["INE"]), num(m["INU"])]
+    return [[f"named case: masses {100 * m['mass_scale']:+g} %" if "mass_scale" in m else
+             f"named case: {case_label(m)}", num(m["INE"]), num(m["INU"])]
             for m in sim.run_meta()
             if m["controller"] == summary["controller"] and m["trajectory"] == summary["trajectory"]]
 

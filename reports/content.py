@@ -12,6 +12,7 @@ the errata and claims) comes from :mod:`reports.paper`, and only for the paper's
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from reports.data import SimData, case_label, mass_label, n_joints, torque_floor_of
@@ -558,12 +559,26 @@ def build_content(cert: dict[str, Any], sim: SimData | None, command: str, versi
         sections.append(paper_section(cert, sim))
     sections.append({"id": "provenance", "title": "Provenance",
                      "blocks": _provenance(cert, sim, command, versions)})
+    if not paper:
+        _drop_analogues(sections)
     return {
         "title": _title(cert, paper),
         "subtitle": f"spec {cert['spec_sha256'][:12]} · certificate {cert['sha256'][:12]}",
         "verdict": cert["verdict"],
         "sections": sections,
     }
+
+
+_ANALOGUE = re.compile(r" \(analogue of [^)]*\)")
+
+
+def _drop_analogues(sections: list[dict[str, Any]]) -> None:
+    """A report about another arm names no table or figure of the paper: drop the "(analogue of …)" notes."""
+    for sec in sections:
+        for b in sec["blocks"]:
+            t = b["table"] if b["kind"] == "verdict" else b
+            if "caption" in t:
+                t["caption"] = _ANALOGUE.sub("", t["caption"])
 
 
 def number_blocks(content: dict[str, Any], figures: set[str]) -> dict[str, Any]:
