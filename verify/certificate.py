@@ -32,6 +32,7 @@ __all__ = [
     "undecided_maxima",
     "maximum_text",
     "frontier_text",
+    "ray_directions",
 ]
 
 SCHEMA_VERSION = "1.0"
@@ -190,3 +191,16 @@ def frontier_text(entry: dict[str, Any]) -> str:
     n = len(entry["frontier"])
     k = sum(1 for name in undecided_maxima(entry) if name.startswith("frontier["))
     return f"{n} ({k} undecided above)" if k else str(n)
+
+
+def ray_directions(rays: int) -> list[tuple[float, float]]:
+    """Directions d (max_i d_i = 1) of the frontier rays, angles evenly spaced in [0, π/2], both axes included
+    (one ray: the diagonal). Part of the certificate's layout (``max_uncertainty.<f>.frontier[k]`` lies on
+    ray k): :mod:`verify.maxunc` searches along these and :mod:`verify.check` re-checks what it found."""
+    angles = [math.pi / 4] if rays == 1 else [k * (math.pi / 2) / (rays - 1) for k in range(rays)]
+    out = []
+    for a in angles:
+        cs, sn = math.cos(a), math.sin(a)
+        m = max(cs, sn)
+        out.append((cs / m, sn / m))
+    return out

@@ -41,7 +41,7 @@ from typing import Any
 
 from flint import arb, ctx
 
-from .certificate import JSONReadError, certificate_hash, read_json
+from .certificate import JSONReadError, certificate_hash, ray_directions, read_json
 from .exact import (
     check_m_certificate,
     exact_float,
@@ -52,7 +52,7 @@ from .exact import (
 )
 from .schema import schema_errors
 
-__all__ = ["PointMassArm", "check_certificate", "check_max_uncertainty", "main", "ray_directions"]
+__all__ = ["PointMassArm", "check_certificate", "check_max_uncertainty", "main"]
 
 FORMULATIONS = ("paper", "separated", "product")
 SOUND_BOUND = {"separated": "abs_delta_G_abs_M_o", "product": "delta_G_M_o"}
@@ -412,18 +412,6 @@ def _expected_verdict(doc, holds) -> str:
 # --------------------------------------------------------------------------------------------------------------
 # the maximal-uncertainty claims
 # --------------------------------------------------------------------------------------------------------------
-def ray_directions(rays: int) -> list[tuple[float, float]]:
-    """Directions d (max_i d_i = 1) of the frontier rays, angles evenly spaced in [0, π/2], both axes included
-    (one ray: the diagonal). :mod:`verify.maxunc` searches along these; this module re-checks what it found."""
-    angles = [math.pi / 4] if rays == 1 else [k * (math.pi / 2) / (rays - 1) for k in range(rays)]
-    out = []
-    for a in angles:
-        cs, sn = math.cos(a), math.sin(a)
-        m = max(cs, sn)
-        out.append((cs / m, sn / m))
-    return out
-
-
 def _real_box_at(doc, c) -> list[tuple[Fraction, Fraction]]:
     """The real box |δm_i| ≤ c_i·M̃_i, q2 over the spec's range, in exact rationals."""
     spec = doc["spec"]

@@ -8,8 +8,8 @@ Decisions for the sound formulations (``separated``, ``product``) are proofs eit
 * **certified** when τI − B_upper(c) passes the exact 2×2 M-matrix test (:mod:`verify.exact`; for 2×2
   Z-matrices it is equivalent to the LP certificate of :mod:`verify.xi`, and decided in rationals);
 * **refuted** when τI − B_attained fails it, where B_attained holds values the box attains: each entry's value
-  at a point of the real box, evaluated in ball arithmetic (:class:`verify.check.PointMassArm`), or the lower
-  bounds of branch and bound;
+  at a point of the real box, evaluated in ball arithmetic (:func:`verify.enclose.arb_values` on the chain
+  model of :mod:`verify.chain`), or the lower bounds of branch and bound;
 * otherwise **undecided**, counted as not certified (the maxima reported are certified values).
 
 Reuse: the sups grow with the box, so the certified set is downward closed. An upper bound computed for a box
@@ -41,7 +41,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bounds import BoundsError, box_of, compute_bounds
-from .check import PointMassArm, ray_directions
+from .certificate import ray_directions
+from .chain import inertia_basis
+from .enclose import arb_values
 from .exact import m_matrix_test, shifted_identity_minus, symmetric_pd_test
 from .spec import FORMULATIONS, Spec
 from .xi import SOUND_BOUND, paper_procedure, safe_tau
@@ -126,7 +128,8 @@ def _grid_value(B: np.ndarray, test: str) -> float:
 class _Oracle:
     def __init__(self, spec: Spec, settings: SearchSettings):
         self.spec, self.settings = spec, settings
-        self.arm = PointMassArm(spec.arm.lengths, spec.arm.masses)
+        # the producer's own rigorous point values (python-flint arb on its chain model), not the checker's
+        self.basis = inertia_basis(spec.arm)
         self.sound: dict[str, list[tuple[tuple[float, float], np.ndarray, np.ndarray]]] = {f: [] for f in SOUND_BOUND}
         self.paper: dict[tuple[float, float], np.ndarray] = {}
         self.bb_calls = 0
@@ -143,7 +146,8 @@ class _Oracle:
         B = np.zeros((2, 2))
         for i in range(2):
             for j in range(2):
-                ball = self.arm.matrices(points[i, j])[SOUND_BOUND[f]][i][j]
+                dm1, dm2, q2 = points[i, j]  # the paper's box point; the basis keeps (m1, m2) and q = (q2,)
+                ball = arb_values(self.basis, [q2], [dm1, dm2])[SOUND_BOUND[f]][i][j]
                 B[i, j] = max(0.0, math.nextafter(float(abs(ball).lower()), -math.inf))
         return B
 
