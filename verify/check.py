@@ -713,7 +713,7 @@ Exit codes: 0 valid, 1 invalid (one line per failure), 2 unreadable or bad argum
 
 
 def _parser():
-    from .cli import OneLineParser, command_name  # argparse with one-line errors; no CasADi
+    from .args import OneLineParser, command_name  # stdlib only: the checker imports none of the producer
 
     parser = OneLineParser(prog=command_name("verify.check", "smc-check"), description=_HELP)
     parser.add_argument("cert", metavar="CERT.json", help="the certificate to re-verify")
