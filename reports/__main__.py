@@ -5,8 +5,11 @@ the simulation (as python -m sim; kept in DIR/sim/). Every input (spec, referenc
 folder, --out) is checked before the first long step, and the certificate is written only once the simulation
 has succeeded. Writes DIR/report.html and DIR/report.pdf atomically.
 
-Exit codes: 0 written (an undecided certificate too: its report says so); 1 a computation failed (no finite bound
-within the budget, integrator failure); 2 bad input (one line on stderr, nothing written).
+A spec whose bounds are not finite within the budget has no certificate: the report says UNDECIDED with the reason,
+the design, the box and the baselines' runs, and no certificate.json is written.
+
+Exit codes: 0 written (for an undecided design too: its report says so); 1 a computation failed (the integrator);
+2 bad input (one line on stderr, nothing written).
 """
 
 from __future__ import annotations
@@ -91,10 +94,12 @@ def main(argv: list[str] | None = None) -> int:
         try:
             with err.status("certificate: starting") as status:
                 cert = certify(spec, progress=lambda msg: status.update(f"certificate: {msg}"))
-        except BoundsError as exc:  # as python -m verify.bounds: nothing sound to report, nothing written
-            print(f"error: certificate undecided: {exc}", file=sys.stderr)
-            return 1
-        err.print(f"certificate: {cert['verdict']} ({time.perf_counter() - start:.1f} s)")
+            err.print(f"certificate: {cert['verdict']} ({time.perf_counter() - start:.1f} s)")
+        except BoundsError as exc:  # no certificate (nothing sound to write); the report says what is known
+            from reports.data import no_certificate
+
+            cert, computed = no_certificate(spec, f"certificate undecided: {exc}"), False
+            err.print(f"certificate undecided, none written: {exc}")
         if sim is not None:
             try:
                 sim = load_sim(args.sim, cert)
@@ -129,8 +134,8 @@ def _simulate(spec, cert, refs, folder: Path, err: Console) -> int:
 
     from sim import SimError, prepare, run_sweep, write_outputs
 
-    try:
-        setup = prepare(spec, cert, refs)
+    try:  # without a certificate, the reason it is missing (the baselines run, proposed is skipped with it)
+        setup = prepare(spec, cert if cert["sha256"] is not None else cert["verdict_reason"], refs)
     except SimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -18,6 +18,7 @@ from typing import Any
 from reports.data import SimData, case_label, mass_label, n_joints, torque_floor_of
 from reports.fmt import angle, flag, mat, num, para, pct, sci, table, vec
 from reports.paper import paper_design, paper_section, paper_table3
+from sim.metrics import box_label
 from verify.certificate import certificate_hash, frontier_text, maximum_text
 from verify.paper import is_paper_design
 from verify.spec import spec_from_dict
@@ -95,6 +96,10 @@ def _known(cert: dict[str, Any]) -> str | None:
     """What an undecided certificate still tells, with the safe side of each number said."""
     if cert["verdict"] != "undecided":
         return None
+    if cert["sha256"] is None:
+        return ("nothing is certified and nothing refuted: no sound upper bound is finite within the bound budget, "
+                "so no certificate was written and the proposed controller has no gains; the design, the box and "
+                "the baselines' runs follow")
     text = ("the upper bounds are sound (no parameter point in the box exceeds them) but too loose to certify; the "
             "lower bounds are attained at the witnesses; neither ξ nor τI - B is proved or refuted an M-matrix")
     mu = cert.get("max_uncertainty", {})
@@ -117,6 +122,8 @@ def _verdict(cert: dict[str, Any]) -> dict[str, Any]:
         else:
             extra = [maximum_text(mu, k, pct) if mu else pct(None) for k in ("uniform", "uniform_tau", "incremental")]
         rows.append([f, _holds(cert, xi["m_matrix"]["holds"]), _holds(cert, xi["tau"]["m_matrix"]["holds"]), *extra])
+    if not rows:  # no certificate: no formulation was decided
+        rows = [[f, flag("undecided", None), flag("undecided", None), "-", "-", "-"] for f in ("product", "separated")]
     header = (["Formulation", "ξ M-matrix", "τI - B M-matrix", "Margin (scale of the box)", "Next scale probed",
                "Its outcome"] if chain else
               ["Formulation", "ξ M-matrix", "τI - B M-matrix", "Max uniform c", "Max uniform c (τ)",
@@ -315,6 +322,9 @@ def _box_text(cert: dict[str, Any]) -> str:
 
 def _bounds(cert: dict[str, Any]) -> list[dict[str, Any]]:
     n = n_joints(cert)
+    if not cert["bounds"]:
+        return [para(f"Box: {_box_text(cert)}. No sound bound: {cert['verdict_reason']}. Without a finite upper bound "
+                     "of |ΔG·Mo| no ξ can be formed and no gain is sized.")]
     blocks = [para(f"Box: {_box_text(cert)} (outward rounded). Upper: a sound bound on the supremum of |entry| over "
                    "the box (the safe side); lower: the value attained at the witness "
                    f"({_witness_coordinates(cert)}); gap = upper - lower.")]
@@ -349,6 +359,8 @@ def _bounds(cert: dict[str, Any]) -> list[dict[str, Any]]:
 
 # --- maximal uncertainty / robust margin ------------------------------------------------------------------------
 def _uncertainty(cert: dict[str, Any], paper: bool) -> list[dict[str, Any]]:
+    if cert["sha256"] is None:
+        return [para("Not computed: without a bound of the spec's box there is no margin to search.")]
     if "max_uncertainty" not in cert:
         return [para("Not computed: the certificate was made without the maximal-uncertainty search.")]
     if is_chain(cert):
@@ -409,14 +421,6 @@ def gains_label(cert: dict[str, Any]) -> str:
     if f == g["decided_by"]:
         return f"{f} (the formulation that decided the verdict)"
     return f"{f} (named in the spec; the verdict was decided by {g['decided_by'] or 'none'})"
-
-
-def box_label(run: dict[str, Any]) -> str:
-    """"yes", or "no" with what left the certified box (each ``<what>_in_box`` flag of the run that is false)."""
-    if run["in_certified_box"]:
-        return "yes"
-    out = [key[: -len("_in_box")] for key, v in run.items() if key.endswith("_in_box") and v is False]
-    return f"no ({', '.join(out)})" if out else "no"
 
 
 def _run_order(sim: SimData, trajectories: list[str]) -> list[dict[str, Any]]:
@@ -501,7 +505,10 @@ def _simulation(cert: dict[str, Any], sim: SimData | None, trajectories: list[st
 
 
 def _cases_table(sim: SimData) -> dict[str, Any] | None:
-    """The parameter point of every case the runs name (π and φ at physical values), once per case."""
+    """The parameter point of every case the runs name (π and φ at physical values), once per case; none for the
+    paper's mass cases (the masses column says it all)."""
+    if all("mass_scale" in m for m in sim.run_meta()):
+        return None
     seen: dict[str, dict[str, Any]] = {}
     for m in sim.run_meta():
         if "case" in m and "pi" in m and m["case"] not in seen:
@@ -517,14 +524,19 @@ def _cases_table(sim: SimData) -> dict[str, Any] | None:
 # --- provenance -------------------------------------------------------------------------------------------------
 def _provenance(cert: dict[str, Any], sim: SimData | None, command: str, versions: dict[str, str]
                 ) -> list[dict[str, Any]]:
-    ok = cert["sha256"] == certificate_hash(cert)
-    rows = [["spec sha256", cert["spec_sha256"]],
-            ["certificate sha256", flag(cert["sha256"] + (" (matches its content)" if ok else " (MISMATCH)"), ok)],
-            ["schema version", cert["schema_version"]],
-            ["bound engine", "n-link (verify.bnb)" if is_chain(cert) else "two-link (verify.bounds)"]]
+    rows = [["spec sha256", cert["spec_sha256"]]]
+    if cert["sha256"] is None:
+        rows.append(["certificate", flag("none: no sound bound within the budget, nothing written", None)])
+    else:
+        ok = cert["sha256"] == certificate_hash(cert)
+        rows += [["certificate sha256", flag(cert["sha256"] + (" (matches its content)" if ok else " (MISMATCH)"),
+                                             ok)],
+                 ["schema version", cert["schema_version"]]]
+    rows.append(["bound engine", "n-link (verify.bnb)" if is_chain(cert) else "two-link (verify.bounds)"])
     if sim is not None:
-        rows.append(["simulation", f"{len(sim.run_meta())} runs; metrics for certificate "
-                                   f"{sim.metrics['certificate_sha256'][:16]}..."])
+        made_for = sim.metrics["certificate_sha256"]
+        rows.append(["simulation", f"{len(sim.run_meta())} runs; " + (f"metrics for certificate {made_for[:16]}..."
+                                                                      if made_for else "no certificate")])
     soft = dict(cert["software"])
     soft.update(versions)
     rows += [[k, str(v)] for k, v in sorted(soft.items())]
@@ -563,7 +575,8 @@ def build_content(cert: dict[str, Any], sim: SimData | None, command: str, versi
         _drop_analogues(sections)
     return {
         "title": _title(cert, paper),
-        "subtitle": f"spec {cert['spec_sha256'][:12]} · certificate {cert['sha256'][:12]}",
+        "subtitle": f"spec {cert['spec_sha256'][:12]} · "
+                    + (f"certificate {cert['sha256'][:12]}" if cert["sha256"] else "no certificate"),
         "verdict": cert["verdict"],
         "sections": sections,
     }

@@ -15,16 +15,43 @@ from typing import Any
 import numpy as np
 
 from verify.certificate import JSONReadError, read_json
+from verify.spec import Spec
 from verify.trust import CertificateRefused, checked_certificate
 
 __all__ = ["ReportInputError", "SimData", "RUN_ARRAYS", "load_certificate_file", "load_sim", "n_joints",
-           "case_label", "torque_floor_of"]
+           "case_label", "torque_floor_of", "no_certificate"]
 
 RUN_ARRAYS = ("t", "q", "qdot", "r", "rdot", "rddot", "e", "s", "u", "K", "ee", "ee_ref")
 _JOINT_ARRAYS = ("q", "qdot", "r", "rdot", "rddot", "e", "s", "u", "K")  # (N, n); t is (N,), ee, ee_ref (N, 2)
 _RUN_KEYS = ("name", "controller", "trajectory", "in_certified_box", "INE", "INU", "peak_torque", "reach_time",
              "reachability_violations")
 _JOINT_KEYS = ("peak_torque", "reach_time")  # per-joint lists: length n
+
+
+def no_certificate(spec: Spec, reason: str) -> dict[str, Any]:
+    """What a report reads of a certificate when none could be computed (no finite bound within the budget): the
+    spec and its box, the controller's boundary layer, the verdict ``undecided`` with ``reason``, and nothing else:
+    no bound, no ξ, no gains, no hash (``sha256`` None: no certificate was written, nothing is claimed)."""
+    from verify.spec import paper_class_violation, spec_sha256, spec_to_dict
+    from verify.xi import safe_tau
+
+    chain = paper_class_violation(spec) is not None
+    if chain:
+        from verify.chain import inertia_basis
+
+        basis = inertia_basis(spec.arm, spec.uncertainty)
+        box = {"q": [list(map(float, r)) for r in spec.uncertainty.q],
+               "parameters": {"names": list(basis.names), "nominal": basis.pi_nominal.tolist(),
+                              "radius": basis.pi_radius.tolist()}}
+    else:
+        from verify.bounds import box_of
+
+        box = box_of(spec).to_json()
+    return {"model": "chain" if chain else None, "spec": spec_to_dict(spec), "spec_sha256": spec_sha256(spec),
+            "sha256": None, "box": box, "bounds": {}, "xi": {}, "verdict": "undecided", "verdict_reason": reason,
+            "gains": {"tau": safe_tau(spec), "boundary_layer": spec.controller.delta, "decided_by": None,
+                      "default_formulation": None, "formulations": {}},
+            "software": {}}
 
 
 def n_joints(cert: dict[str, Any]) -> int:

@@ -195,7 +195,7 @@ def fixture_sim_chain(folder: Path, cert: dict[str, Any], dt: float = 0.01) -> d
     controllers = [c for c in spec.simulation.controllers if c != "proposed" or proposed]
     skipped = {} if proposed else {"proposed": f"not run: the certificate is {cert['verdict']}, no feasible gains"}
     phi = {**{f"b{i + 1}": k.viscous for i, k in enumerate(spec.arm.links)},
-           **{f"f{i + 1}": k.coulomb for i, k in enumerate(spec.arm.links)}}
+           **{f"fc{i + 1}": k.coulomb for i, k in enumerate(spec.arm.links)}}  # as sim.cases
     mid = np.array([0.0, *(0.5 * (lo + hi) for lo, hi in spec.uncertainty.q)])
     folder.mkdir(parents=True, exist_ok=True)
     runs, reference = [], []
@@ -221,7 +221,7 @@ def fixture_sim_chain(folder: Path, cert: dict[str, Any], dt: float = 0.01) -> d
                 inside = np.abs(s) <= delta
                 runs.append({
                     "name": name, "controller": ctl, "trajectory": traj.name, "case": case, "pi": pi, "phi": phi,
-                    "in_certified_box": True, "parameters_in_box": True, "q_in_box": True,
+                    "in_certified_box": True, "parameters_in_box": True, "q_in_box": [True] * (n - 1),
                     "INE": float(np.trapezoid(np.linalg.norm(e, axis=1), t)),
                     "INU": float(np.trapezoid(np.linalg.norm(u, axis=1), t)),
                     "peak_torque": [float(v) for v in np.max(np.abs(u), axis=0)],

@@ -216,3 +216,33 @@ def test_html_in_chromium(request, browser, which, width, height, mobile):
     assert browser.js("document.querySelector('.verdict .big').textContent") == label
     _not_blank(browser.call("Page.captureScreenshot", format="png")["data"])
     assert _problems(browser) == []
+
+
+def test_no_certificate_report_says_undecided_with_the_baselines(tmp_path):
+    """A 4-link arm whose bounds are not finite within the budget has no certificate: the report says UNDECIDED
+    with the engine's reason, describes the arm and its box, claims nothing, and shows the baselines' runs."""
+    import dataclasses
+
+    from reports.data import no_certificate
+    from verify.bounds import BoundsError
+    from verify.pipeline import certify_chain
+
+    spec = load_spec("examples/nlink/arm4.toml")
+    spec = dataclasses.replace(spec, bounds=dataclasses.replace(spec.bounds, max_boxes=20))
+    with pytest.raises(BoundsError) as info:
+        certify_chain(spec, with_max_uncertainty=False)
+    doc = no_certificate(spec, f"certificate undecided: {info.value}")
+    built = _build(tmp_path, doc)
+    content, html = built["content"], built["html"]
+    verdict = content["sections"][0]["blocks"][0]
+    assert verdict["label"] == "Undecided" and "not bounded on every box" in verdict["reason"]
+    assert "nothing is certified and nothing refuted" in verdict["known"] and "no certificate" in content["subtitle"]
+    assert all(c["c"] == "undecided" for r in _table(content, "tab-verdict")["rows"] for c in r[1:3])
+    # the arm's box: its 4 masses, 4 inertias and the payload (as verify.chain names them), and q2..q4
+    unc = [r[0] for r in _table(content, "tab-unc")["rows"]]
+    assert unc == ["m1", "m2", "m3", "m4", "I1", "I2", "I3", "I4", "m_payload", "q2", "q3", "q4"]
+    assert "No sound bound" in html and 'id="fig-margin"' not in html and "tab-bounds" not in html
+    assert {m["controller"] for m in built["sim"].run_meta()} == {"componentwise", "vector"}
+    assert len([h for h in _table(content, "tab-sim")["header"] if h.startswith("Peak")]) == 4
+    prov = dict((r[0], _text(r[1])) for r in _table(content, "tab-prov")["rows"])
+    assert prov["certificate"].startswith("none") and "certificate sha256" not in prov
