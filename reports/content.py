@@ -294,7 +294,8 @@ def _bound_matrices(cert: dict[str, Any]) -> dict[str, Any]:
         status = [s for row in b["status"] for s in row]
         counts = ", ".join(f"{status.count(k)} {k}" for k in dict.fromkeys(status))
         rows.append([_bound_title(cert, name), mat(upper), mat(lower), num(max(rel, default=0.0), 3), counts])
-    return table("tab-bounds", "Worst-case bounds over the box: sound upper and attained lower, n×n",
+    n = n_joints(cert)
+    return table("tab-bounds", f"Worst-case bounds over the box: sound upper and attained lower, {n}×{n}",
                  ["Quantity", "Upper (sound)", "Lower (attained)", "Largest gap / upper", "Entries"], rows,
                  note="The witness of every entry (where the lower bound is attained) is in certificate.json, "
                       "bounds.<quantity>.witness; budget: the bound budget was spent before the tolerance.")
