@@ -20,6 +20,7 @@ from reports.fmt import angle, flag, mat, num, para, pct, sci, table, vec
 from reports.paper import paper_design, paper_section, paper_table3
 from sim.metrics import box_label
 from verify.certificate import certificate_hash, frontier_text, maximum_text
+from verify.chain import parameter_names
 from verify.paper import is_paper_design
 from verify.spec import spec_from_dict
 
@@ -516,7 +517,10 @@ def _cases_table(sim: SimData) -> dict[str, Any] | None:
             seen[m["case"]] = m
     if not seen:
         return None
-    names = list(dict.fromkeys(k for m in seen.values() for k in (*m["pi"], *m.get("phi", {}))))
+    present = {k for m in seen.values() for k in (*m["pi"], *m.get("phi", {}))}
+    n = len(next(iter(seen.values()))["peak_torque"])
+    order = [*parameter_names(n), *(f"{f}{i + 1}" for f in ("b", "fc", "f") for i in range(n))]  # as the model's
+    names = [k for k in order if k in present] + sorted(present - set(order))
     rows = [[case, *(num({**m["pi"], **m.get("phi", {})}.get(k)) for k in names)] for case, m in seen.items()]
     return table("tab-cases", "The parameter cases of the runs (physical values: kg, kg·m², N·m·s/rad, N·m)",
                  ["Case", *names], rows)

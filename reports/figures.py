@@ -157,7 +157,8 @@ def _label(run: dict[str, Any]) -> str:
 
 def _path(sim: SimData, groups: dict[str, list[dict[str, Any]]]) -> str:
     n = len(groups)
-    fig, axes = plt.subplots(1, n, figsize=(_WIDTH, _WIDTH / n * 0.95 + 0.5), squeeze=False)
+    # one square panel per reference; a single reference is not drawn a full text width tall
+    fig, axes = plt.subplots(1, n, figsize=(_WIDTH, _WIDTH / max(n, 1.6) * 0.95 + 0.5), squeeze=False)
     for ax, (traj, metas) in zip(axes[0], groups.items(), strict=True):
         ref = sim.runs[metas[0]["name"]]["ee_ref"]
         ax.plot(ref[:, 0], ref[:, 1], label="desired", **_REFERENCE)
