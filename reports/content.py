@@ -563,7 +563,8 @@ def build_content(cert: dict[str, Any], sim: SimData | None, command: str, versi
                   ) -> dict[str, Any]:
     """The whole report as data: ``{"title", "subtitle", "sections": [{"id", "title", "blocks"}]}``."""
     trajectories = [t["name"] for t in cert["spec"].get("trajectory", [])]
-    paper = is_paper_design(spec_from_dict(cert["spec"]))
+    # the paper's comparisons need its procedure's numbers: none without a certificate
+    paper = is_paper_design(spec_from_dict(cert["spec"])) and "paper_procedure" in cert
     sections = [
         {"id": "verdict", "title": "Verdict", "blocks": [_verdict(cert)]},
         {"id": "design", "title": "The design", "blocks": _design(cert, paper)},
