@@ -11,9 +11,9 @@ of ∫‖u‖² dt above ``simulation.chattering_cutoff`` (discrete Fourier tran
 the shares of all frequencies sum to 1). The reachability margin of a run is the largest s_i ṡ_i + η_i |s_i| over
 the grid points outside the boundary layer (-inf if there are none): > 0 is a violation.
 
-The torque floor of a reference is INU of the exact inverse dynamics M(r) r̈ + N(r, ṙ) with nominal masses
-(adaptive composite Gauss-Legendre): what a perfect tracker would spend, the yardstick for every controller's
-INU.
+The torque floor of a reference is INU of the exact inverse dynamics M(r) r̈ + N(r, ṙ) + g(r) + F(ṙ) with the
+nominal parameters (adaptive composite Gauss-Legendre): what a perfect tracker would spend, the yardstick for
+every controller's INU.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from verify.chain import ChainModel
 from verify.model import ArmModel
 from verify.spec import Spec
 
@@ -130,25 +131,32 @@ INU_READINGS = {
 }
 
 
-def torque_floor(spec: Spec, model: ArmModel, ref: Reference, *, reading: str = "INU",
+def torque_floor(spec: Spec, model: ChainModel | ArmModel, ref: Reference, *, reading: str = "INU",
                  rel_tol: float = 1e-12) -> float:
-    """The ``reading`` of INU (:data:`INU_READINGS`, default ∫‖·‖₂ dt) of M(r) r̈ + N(r, ṙ) with nominal masses.
+    """The ``reading`` of INU (:data:`INU_READINGS`, default ∫‖·‖₂ dt) of the inverse dynamics along the reference,
+    M(r) r̈ + N(r, ṙ) + g(r) + F(ṙ), at the nominal parameters (π, φ) of ``spec.arm`` (:class:`ChainModel`; the
+    paper engine's ArmModel is replaced by the chain of the same arm).
 
-    Composite 10-point Gauss-Legendre on 2^k equal panels, k raised until two successive estimates agree to
-    ``rel_tol`` (the integrand is a smooth function of t given in closed form, so this converges fast; an
-    ODE quadrature at the loop's tolerances would carry its ~1e-7 relative error into the yardstick).
+    Composite 10-point Gauss-Legendre on 2^k equal panels per piece, k raised until two successive estimates agree
+    to ``rel_tol`` (the integrand is a smooth function of t given in closed form, so this converges fast; an
+    ODE quadrature at the loop's tolerances would carry its ~1e-7 relative error into the yardstick). With Coulomb
+    friction the pieces are split where a ṙ_i of a joint with f_i ≠ 0 changes sign (:meth:`Reference.smooth_pieces`),
+    so that each piece is smooth.
     """
     _, integrand, finish = INU_READINGS[reading]
-    tau = ref.torque(model)
-    masses = np.asarray(model.masses, dtype=float)
+    chain = model if isinstance(model, ChainModel) else ChainModel(spec.arm)
+    tau = ref.torque(chain)
+    pi, phi = chain.pi_o, chain.phi_o
+    edges = ref.smooth_pieces(np.flatnonzero(phi[chain.n:]))
     nodes, weights = np.polynomial.legendre.leggauss(10)
 
     def estimate(panels: int) -> float:
-        edges = np.linspace(0.0, ref.tf, panels + 1)
-        half = 0.5 * np.diff(edges)
-        t = ((edges[:-1] + half)[:, None] + half[:, None] * nodes[None, :]).ravel()
-        values = integrand(np.asarray(tau.map(t.size)(t[None, :], masses)))
-        return float(np.sum(values.reshape(panels, -1) * weights[None, :] * half[:, None]))
+        grid = np.concatenate([np.linspace(a, b, panels + 1)[:-1] for a, b in zip(edges[:-1], edges[1:])]
+                              + [edges[-1:]])
+        half = 0.5 * np.diff(grid)
+        t = ((grid[:-1] + half)[:, None] + half[:, None] * nodes[None, :]).ravel()
+        values = integrand(np.asarray(tau.map(t.size)(t[None, :], pi, phi)))
+        return float(np.sum(values.reshape(half.size, -1) * weights[None, :] * half[:, None]))
 
     previous = estimate(64)
     for k in range(7, 17):

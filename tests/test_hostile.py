@@ -116,9 +116,10 @@ def test_a_value_outside_its_range_is_refused_naming_field_index_and_value(secti
     base = spec_to_dict(default_spec())
     integer = annotation == "int"
     for bad in _outside(sane, integer):
-        if annotation.startswith("tuple[tuple"):  # uncertainty.q: one [lo, hi] pair per joint after the first
-            base["uncertainty"].pop("q2", None)
-            value, path = [[0.0, bad]], f"{section}.{key}[0][1]"
+        if annotation.startswith("tuple[tuple"):  # uncertainty.q: one [lo, hi] pair per joint after the first;
+            if section == "uncertainty":         # a sines reference's amplitude etc.: one list per joint
+                base["uncertainty"].pop("q2", None)
+            value, path = [[min(max(0.0, sane.lo), sane.hi), bad]], f"{section}.{key}[0][1]"
         elif "tuple" in annotation:  # the second element of a pair (the first of a list): its index is named
             current = (base["trajectory"][int(section[11:-1])] if section.startswith("trajectory[")
                        else base[section]).get(key) or [1.0, 1.0]

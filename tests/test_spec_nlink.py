@@ -206,7 +206,8 @@ def nlink_specs(draw):
                       payload=draw(st.floats(0, 1)), friction=draw(rel), disturbance=draw(rel))
     base = default_spec()
     ctl = dataclasses.replace(base.controller, lambda_=(5.0,) * n, eta=(0.01,) * n)
-    return dataclasses.replace(base, arm=arm, uncertainty=unc, controller=ctl)
+    # trajectory=(): the default references of this arm (the paper's task-space two need its geometry)
+    return dataclasses.replace(base, arm=arm, uncertainty=unc, controller=ctl, trajectory=())
 
 
 @settings(max_examples=60, deadline=None)

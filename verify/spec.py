@@ -27,6 +27,9 @@ __all__ = [
     "Controller",
     "BoundSettings",
     "Trajectory",
+    "TASK_KINDS",
+    "JOINT_KINDS",
+    "default_trajectories",
     "Simulation",
     "Spec",
     "DEFAULT_TOML",
@@ -92,7 +95,10 @@ GRAVITY = Range(0.0, 100.0, "m/s²")
 MASS = Range(1e-3, 1e4, "kg")
 TWO_PI = 2 * math.pi
 Q2 = Range(-2 * TWO_PI, 2 * TWO_PI, "rad", text="[-4π, 4π]")
+ANGLE = Q2  # a joint angle of a reference
 POSITION = Range(-1e3, 1e3, "m")
+AMPLITUDE = Range(0.0, 2 * TWO_PI, "rad", text="[0, 4π]")
+MAX_TONES = 8  # tones per joint of a sines reference
 GAIN = Range(1e-6, 1e9, "N·m")
 MAX_SAMPLES = 10**6  # output samples per run, tf / dt (the dt doc says 10^6)
 MAX_MASS_CASES = 100
@@ -282,19 +288,53 @@ class BoundSettings:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """A reference for the end effector in world coordinates (paper eq 24, 25; Table II)."""
+    """A reference: in task space, the end effector in world coordinates (paper eq 24, 25; Table II), or in joint
+    space, the joint angles themselves (any number of joints).
+
+    Task space (``kind`` circle or figure8) needs ``center``, ``start`` and the shape; the joint angles follow by an
+    inverse kinematics that is well posed for the arm: eq (2) for n = 2; for n ≥ 3 the end-effector orientation
+    θ_n = q_1 + … + q_n is held at ``orientation`` and, for n ≥ 4, q_4..q_n at ``hold``, which leaves the wrist
+    point (joint 3) to eq (2) with L_1, L_2. Joint space: ``quintic`` moves every joint from ``q_start`` to
+    ``q_end`` by the minimum-jerk profile 10s³ − 15s⁴ + 6s⁵ (s = t/t_f; at rest at both ends); ``sines`` is
+    r_i(t) = offset_i + Σ_k amplitude_ik sin(2π frequency_ik t + phase_ik) per joint.
+    """
 
     name: str = _doc(f"Name of the run, used in file names: letters, digits, '-' and '_', at most {MAX_NAME} "
                      "characters.")
-    kind: str = _doc("circle (eq 24) or figure8 (eq 25).")
-    center: tuple[float, float] = _doc("(x_dc, y_dc) in m.", POSITION)
+    kind: str = _doc("Task space: circle (eq 24) or figure8 (eq 25); joint space: quintic or sines.")
     tf: float = _doc("Duration t_f in s.", Range(1e-2, 1e4, "s"))
-    start: tuple[float, float] = _doc("Initial end-effector position (x0, y0) in m; the arm starts at rest.", POSITION)
+    center: tuple[float, float] | None = _doc("(x_dc, y_dc) in m (task space).", POSITION, default=None)
+    start: tuple[float, float] | None = _doc(
+        "Initial end-effector position (x0, y0) in m (task space); the arm starts at rest.", POSITION, default=None)
     radius: float | None = _doc("r_d in m (circle only).", LENGTH, default=None)
     length: float | None = _doc("l_d in m (figure8 only).", LENGTH, default=None)
     width: float | None = _doc("w_d in m (figure8 only).", LENGTH, default=None)
     elbow: str = _doc("Inverse-kinematics branch: positive (q2 in (0, π), the default) or negative.",
                       default="positive")
+    orientation: float | None = _doc(
+        "Task space, n ≥ 3 (required there): end-effector orientation q_1 + … + q_n held along the path, in rad.",
+        ANGLE, default=None)
+    hold: tuple[float, ...] | None = _doc(
+        "Task space, n ≥ 4 (required there): q_4..q_n held at these n − 3 values, in rad.", ANGLE, default=None)
+    q_start: tuple[float, ...] | None = _doc("quintic: joint angles at t = 0, one per joint, in rad; the arm "
+                                             "starts at rest there.", ANGLE, default=None)
+    q_end: tuple[float, ...] | None = _doc("quintic: joint angles at t = t_f, one per joint, in rad.", ANGLE,
+                                           default=None)
+    offset: tuple[float, ...] | None = _doc("sines: offset_i, one per joint, in rad.", ANGLE, default=None)
+    amplitude: tuple[tuple[float, ...], ...] | None = _doc(
+        f"sines: per joint, the amplitudes of its 1 to {MAX_TONES} tones in rad (a list per joint).", AMPLITUDE,
+        default=None)
+    frequency: tuple[tuple[float, ...], ...] | None = _doc(
+        "sines: per joint, the frequency of each tone in Hz, below the output grid's Nyquist frequency 1/(2 dt).",
+        Range(1e-3, 1e3, "Hz"), default=None)
+    phase: tuple[tuple[float, ...], ...] | None = _doc(
+        "sines: per joint, the phase of each tone in rad; default 0. The arm starts at rest at r(0).", ANGLE,
+        default=None)
+
+
+#: Trajectory keys written out even at None (the layout, and hash, of a task-space design before joint space).
+_TRAJECTORY_KEPT_NONE = ("radius", "length", "width")
+TASK_KINDS, JOINT_KINDS = ("circle", "figure8"), ("quintic", "sines")
 
 
 @dataclass(frozen=True)
@@ -357,6 +397,28 @@ def _paper_trajectories() -> tuple[Trajectory, ...]:
     return tuple(_build(Trajectory, f"trajectory[{i}]", t) for i, t in enumerate(tables))
 
 
+DEFAULT_SWING = 0.5  # rad: the default reference's largest amplitude per joint
+
+
+def default_trajectories(arm: Arm, uncertainty: Uncertainty) -> tuple[Trajectory, ...]:
+    """The references of a spec without [[trajectory]].
+
+    Table II's two for the paper's geometry (two links of 1 m, the arm they are written for); for any other arm one
+    joint-space ``sines`` reference inside the certified q ranges: r_i = offset_i + a_i cos(2π·0.2 Hz·t) over
+    5 s (one period, from rest), with q_1 about 0 (no range: the bounds cover every q_1) at a_1 = 0.5 rad and
+    q_k, k ≥ 2, about the middle of its range with a_k = min(0.5 rad, a quarter of the range's width), so that
+    r_k stays in the middle half of the range.
+    """
+    if arm.n == 2 and arm.lengths == (1.0, 1.0):
+        return _paper_trajectories()
+    offset = (0.0, *(0.5 * (lo + hi) for lo, hi in uncertainty.q))
+    swing = (DEFAULT_SWING, *(min(DEFAULT_SWING, 0.25 * (hi - lo)) for lo, hi in uncertainty.q))
+    n = arm.n
+    return (Trajectory(name="joint-sines", kind="sines", tf=5.0, offset=offset,
+                       amplitude=tuple((a,) for a in swing), frequency=((0.2,),) * n,
+                       phase=((0.5 * math.pi,),) * n),)
+
+
 @dataclass(frozen=True)
 class Spec:
     """A whole design: arm, uncertainty, controller, bound settings, references and simulation."""
@@ -365,8 +427,9 @@ class Spec:
     uncertainty: Uncertainty = _doc("The uncertainty box.")
     controller: Controller = _doc("The controller.")
     bounds: BoundSettings = _doc("Bound settings.", default_factory=BoundSettings)
-    trajectory: tuple[Trajectory, ...] = _doc("References (TOML [[trajectory]]); default: the paper's two.",
-                                              default_factory=_paper_trajectories)
+    trajectory: tuple[Trajectory, ...] = _doc(
+        "References (TOML [[trajectory]]); default: :func:`default_trajectories` (the paper's two for its arm).",
+        default=())
     simulation: Simulation = _doc("Simulation settings.", default_factory=Simulation)
 
     def __post_init__(self) -> None:
@@ -375,6 +438,8 @@ class Spec:
         fill = {k: (0.0,) * n for k in ("inertia", "friction", "disturbance") if getattr(unc, k) == ()}
         if fill:
             object.__setattr__(self, "uncertainty", dataclasses.replace(unc, **fill))
+        if not self.trajectory:  # stored filled too: the references run are the ones the spec (and hash) shows
+            object.__setattr__(self, "trajectory", default_trajectories(self.arm, self.uncertainty))
 
     def replace_uncertainty(self, c1: float, c2: float) -> Spec:
         """The same design with mass uncertainty (c1, c2)."""
@@ -481,6 +546,10 @@ def _convert(path: str, annotation: str, value: Any, sane: Range | None = None) 
         if not isinstance(value, list) or not value:
             raise SpecError(f"{path} = {_fmt(value)}: expected a non-empty list of [lo, hi] pairs")
         return tuple(_numbers(f"{path}[{i}]", r, 2, sane) for i, r in enumerate(value))
+    if base == "tuple[tuple[float, ...], ...]":
+        if not isinstance(value, list) or not value:
+            raise SpecError(f"{path} = {_fmt(value)}: expected a non-empty list of lists of numbers")
+        return tuple(_numbers(f"{path}[{i}]", r, None, sane) for i, r in enumerate(value))
     if base == "tuple[str, ...]":
         if not isinstance(value, list) or not value:
             raise SpecError(f"{path} = {_fmt(value)}: expected a non-empty list of strings")
@@ -591,6 +660,59 @@ def _validate_chain(spec: Spec) -> None:
                "(else M(q) is singular)")
 
 
+def _validate_trajectory(p: str, t: Trajectory, n: int, dt: float) -> None:
+    """The keys a reference of its kind needs (and no others), one value per joint, tones below Nyquist."""
+    kinds = (*TASK_KINDS, *JOINT_KINDS)
+    _check(t.kind in kinds, f"{p}.kind", t.kind, f"must be one of {', '.join(kinds)}")
+    task = t.kind in TASK_KINDS
+    keys = {"circle": ("center", "start", "radius", "orientation", "hold"),
+            "figure8": ("center", "start", "length", "width", "orientation", "hold"),
+            "quintic": ("q_start", "q_end"), "sines": ("offset", "amplitude", "frequency", "phase")}[t.kind]
+    optional = {"center", "start", "radius", "length", "width", "orientation", "hold", "q_start", "q_end",
+                "offset", "amplitude", "frequency", "phase"}
+    for key in sorted(optional - set(keys)):
+        _check(getattr(t, key) is None, f"{p}.{key}", getattr(t, key), f"not a key of a {t.kind} reference")
+    _check(task or t.elbow == "positive", f"{p}.elbow", t.elbow, "a joint-space reference has no elbow branch")
+    _check(t.elbow in ("positive", "negative"), f"{p}.elbow", t.elbow, "must be positive or negative")
+    if task:
+        needs = {"center", "start", *keys[2:-2]} | ({"orientation"} if n >= 3 else set()) \
+            | ({"hold"} if n >= 4 else set())
+        why = {"orientation": f"a task-space reference of {n} links holds the end-effector orientation "
+                              "q1 + … + qn: give it in rad",
+               "hold": f"a task-space reference of {n} links holds q4..q{n}: give hold = {n - 3} angles in rad"}
+        for key in sorted(needs):
+            _check(getattr(t, key) is not None, f"{p}.{key}", None, why.get(key, f"a {t.kind} needs {key}"))
+        _check(n >= 3 or t.orientation is None, f"{p}.orientation", t.orientation,
+               "with 2 links the position fixes the orientation: remove it")
+        _check(n >= 4 or t.hold is None, f"{p}.hold", t.hold and list(t.hold), f"no joints beyond q3 with {n} links")
+        if t.hold is not None:
+            _check(len(t.hold) == n - 3, f"{p}.hold", list(t.hold), f"expected {n - 3} values, q4..q{n}")
+        return
+    for key in keys:
+        if key == "phase" and t.phase is None:
+            continue
+        v = getattr(t, key)
+        _check(v is not None, f"{p}.{key}", v, f"a {t.kind} reference needs {key}, one per joint")
+        _check(len(v) == n, f"{p}.{key}", _plain(v), f"expected {n} entries, one per joint")
+    if t.kind == "sines":
+        for i in range(n):
+            tones = len(t.amplitude[i])
+            _check(tones <= MAX_TONES, f"{p}.amplitude[{i}]", list(t.amplitude[i]), f"at most {MAX_TONES} tones")
+            for key in ("frequency", "phase"):
+                v = getattr(t, key)
+                if v is not None:
+                    _check(len(v[i]) == tones, f"{p}.{key}[{i}]", list(v[i]),
+                           f"expected {tones} values, one per amplitude of joint {i + 1}")
+            for k, f in enumerate(t.frequency[i]):
+                _check(f < 0.5 / dt, f"{p}.frequency[{i}][{k}]", f,
+                       f"at or above the output grid's Nyquist frequency 1/(2 dt) = {0.5 / dt:g} Hz")
+
+
+def _plain(value: Any) -> Any:
+    """Tuples (nested) as lists, for an error message that reads like the spec."""
+    return [_plain(v) for v in value] if isinstance(value, tuple) else value
+
+
 def _validate(spec: Spec) -> None:
     """The checks that involve more than one number; each number's own range was checked by :func:`_build`."""
     _validate_counts(spec)
@@ -609,15 +731,7 @@ def _validate(spec: Spec) -> None:
                and t.name.isascii(), f"{p}.name", t.name,
                f"use 1 to {MAX_NAME} ASCII letters, digits, '-' and '_'")
         _check(names.count(t.name) == 1, f"{p}.name", t.name, "names must be unique")
-        _check(t.kind in ("circle", "figure8"), f"{p}.kind", t.kind, "must be circle or figure8")
-        _check(t.elbow in ("positive", "negative"), f"{p}.elbow", t.elbow, "must be positive or negative")
-        if t.kind == "circle":
-            _check(t.radius is not None, f"{p}.radius", t.radius, "a circle needs radius")
-            _check(t.length is None and t.width is None, f"{p}.length", t.length, "not a circle's key")
-        else:
-            _check(t.length is not None, f"{p}.length", t.length, "figure8 needs length")
-            _check(t.width is not None, f"{p}.width", t.width, "figure8 needs width")
-            _check(t.radius is None, f"{p}.radius", t.radius, "not a figure8's key")
+        _validate_trajectory(p, t, spec.arm.n, sim.dt)
         _check(sim.dt <= t.tf, "simulation.dt", sim.dt, f"longer than {p}.tf = {t.tf:g}")
         _check(t.tf / sim.dt <= MAX_SAMPLES, "simulation.dt", sim.dt,
                f"{p}.tf / dt = {t.tf / sim.dt:.3g} output samples, more than {MAX_SAMPLES:.0e}")
@@ -714,6 +828,9 @@ def spec_to_dict(spec: Spec) -> dict[str, Any]:
     def conv(obj: Any) -> Any:
         if isinstance(obj, Arm | Uncertainty):
             return _compact(obj, conv)
+        if isinstance(obj, Trajectory):  # keys of the other kinds left out (a task-space design hashes as before)
+            return {f.name: conv(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+                    if getattr(obj, f.name) is not None or f.name in _TRAJECTORY_KEPT_NONE}
         if dataclasses.is_dataclass(obj):
             return {_TOML_KEY.get(f.name, f.name): conv(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
         if isinstance(obj, tuple | list):
