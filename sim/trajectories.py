@@ -197,13 +197,10 @@ def _tail(traj: Trajectory, lengths) -> tuple[float, tuple[float, float]]:
     if len(lengths) == 2:
         return 0.0, (0.0, 0.0)
     hold = tuple(traj.hold or ())
-    theta = traj.orientation - math.fsum(hold)
-    dx = dy = 0.0
-    for j, L in enumerate(lengths[2:]):
-        if j:
-            theta += hold[j - 1]
-        dx, dy = dx + L * math.cos(theta), dy + L * math.sin(theta)
-    return traj.orientation - math.fsum(hold), (dx, dy)
+    theta3 = traj.orientation - math.fsum(hold)
+    thetas = [theta3 + math.fsum(hold[:j]) for j in range(len(lengths) - 2)]  # θ_3..θ_n, θ_n = orientation
+    return theta3, (math.fsum(L * math.cos(a) for L, a in zip(lengths[2:], thetas, strict=True)),
+                    math.fsum(L * math.sin(a) for L, a in zip(lengths[2:], thetas, strict=True)))
 
 
 def _task_space(traj: Trajectory, arm: Arm) -> Reference:
