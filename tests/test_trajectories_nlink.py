@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from sim import SimError, reference
@@ -230,3 +230,23 @@ def test_an_arm_without_references_gets_a_joint_space_one_inside_its_q_ranges(n)
         assert lo + 0.25 * (hi - lo) - 1e-12 <= r[:, k + 1].min() and r[:, k + 1].max() <= hi - 0.25 * (hi - lo) + 1e-12
     assert np.abs(ref.evaluate([0.0])["rdot"]).max() < 1e-15  # starts at rest
     assert spec_from_dict(spec_to_dict(spec)) == spec
+
+
+@settings(max_examples=25, deadline=None)
+@given(d=st.floats(0.05, 1.6), R=st.floats(0.05, 0.8), angle=st.floats(-3.0, 3.0), phi=st.floats(-math.pi, math.pi))
+def test_three_link_circle_refused_exactly_when_the_wrist_leaves_the_annulus_or_winds(d, R, angle, phi):
+    # arm3: L = (0.8, 0.6, 0.4). With the orientation φ held the wrist runs on the tip's circle shifted by
+    # −L3 (cos φ, sin φ): centre at distance d from the base, radius R, so at distances |d − R| .. d + R. It must stay
+    # in the open annulus 0.2 < ‖w‖ < 1.4 and not wind around the base (R < d).
+    assume(min(abs(d + R - 1.4), abs(abs(d - R) - 0.2), abs(R - d)) > 1e-3)
+    wc = np.array([d * math.cos(angle), d * math.sin(angle)])
+    c = wc + 0.4 * np.array([math.cos(phi), math.sin(phi)])
+    traj = Trajectory(name="c", kind="circle", center=(float(c[0]), float(c[1])), radius=R, tf=5.0,
+                      start=(float(c[0] + R), float(c[1])), orientation=phi)
+    bad = d + R > 1.4 or abs(d - R) < 0.2 or R > d
+    if bad:
+        with pytest.raises(SimError, match="trajectory 'c'"):
+            reference(traj, ARM3.arm)
+    else:
+        r = reference(traj, ARM3.arm).evaluate(np.linspace(0, 5, 1001))["r"]
+        assert np.abs(np.diff(r, axis=0)).max() < math.pi and np.abs(r.sum(axis=1) - phi).max() < 1e-12
