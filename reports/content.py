@@ -216,10 +216,22 @@ def _controller_rows(cert: dict[str, Any]) -> list[list[Any]]:
             ["formulation of the gains", gains_label(cert)]]
 
 
+def _field(v: Any) -> str:
+    """A spec value as printed: numbers to 4 significant digits (multiples of π/2 named), lists in parentheses."""
+    if isinstance(v, (list, tuple)):
+        return "(" + ", ".join(_field(x) for x in v) + ")"
+    if isinstance(v, float):
+        named = angle(v)
+        return named if "π" in named or named == "0" else f"{v:.4g}"
+    return str(v)
+
+
 def _trajectory_table(spec: dict[str, Any]) -> dict[str, Any]:
     """The references: the paper's columns for circles and figure-8s, every field otherwise."""
     trajs = spec["trajectory"]
-    if all(t["kind"] in ("circle", "figure8") for t in trajs):
+    paper_keys = {"name", "kind", "center", "tf", "start", "radius", "length", "width", "elbow"}
+    if all(t["kind"] in ("circle", "figure8") and {k for k, v in t.items() if v is not None} <= paper_keys
+           for t in trajs):
         rows = []
         for t in trajs:
             shape = (f"radius {t['radius']:g} m" if t["kind"] == "circle"
@@ -228,8 +240,10 @@ def _trajectory_table(spec: dict[str, Any]) -> dict[str, Any]:
                          f"{t['tf']:g} s", f"({t['start'][0]:g}, {t['start'][1]:g}) m", t["elbow"]])
         return table("tab-traj", "References (analogue of the paper's Table II)",
                      ["Name", "Kind", "Centre", "Shape", "t_f", "Start", "Elbow"], rows)
+    joint_space = ("quintic", "sines")  # no inverse kinematics: the elbow branch does not apply
     rows = [[t["name"], t["kind"], f"{t['tf']:g} s",
-             "; ".join(f"{k} = {v}" for k, v in t.items() if k not in ("name", "kind", "tf") and v is not None)]
+             "; ".join(f"{k} = {_field(v)}" for k, v in t.items() if k not in ("name", "kind", "tf") and v is not None
+                       and not (k == "elbow" and t["kind"] in joint_space))]
             for t in trajs]
     return table("tab-traj", "References", ["Name", "Kind", "t_f", "Parameters"], rows)
 

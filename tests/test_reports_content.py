@@ -59,3 +59,14 @@ def test_margin_text(status, expect):
 def test_margin_text_without_inertial_uncertainty():
     assert margin_text({"margin": None, "above": None, "above_status": "no uncertain inertial parameter"}) == \
         "- (no uncertain inertial parameter)"
+
+
+@pytest.mark.parametrize("path", EXAMPLES)
+def test_every_reference_is_listed(path):
+    spec = load_spec(ROOT / path)
+    rows = _rows(build_content(no_certificate(spec, "-"), None, "cmd", {}), "tab-traj")
+    assert [r[0] for r in rows] == [t.name for t in spec.trajectory]
+    for r, t in zip(rows, spec.trajectory, strict=True):
+        assert r[1] == t.kind and f"{t.tf:g} s" in r
+        if t.kind == "sines":  # joint space: every joint's offset printed, no inverse-kinematics branch
+            assert f"offset = ({', '.join(f'{v:.4g}' for v in t.offset)})" in r[3] and "elbow" not in r[3]
