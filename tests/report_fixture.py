@@ -157,14 +157,14 @@ def fixture_sim(folder: Path, cert: dict[str, Any], dt: float = 0.01) -> dict[st
 def chain_certificate(path: str, max_boxes: int, q: tuple[tuple[float, float], ...] | None = None) -> dict[str, Any]:
     """The real certificate of the n-link engine for the spec at ``path`` with a reduced bound budget (and, given
     ``q``, narrower q ranges): a test copy of the spec, certified as ``python -m verify.bounds`` does."""
-    from verify.pipeline import certify_chain
+    from verify import certify
     from verify.spec import load_spec
 
     spec = load_spec(path)
     spec = dataclasses.replace(spec, bounds=dataclasses.replace(spec.bounds, max_boxes=max_boxes))
     if q is not None:
         spec = dataclasses.replace(spec, uncertainty=dataclasses.replace(spec.uncertainty, q=q))
-    return certify_chain(spec)
+    return certify(spec)  # the n-link engine for a chain
 
 
 def _tip(lengths: np.ndarray, q: np.ndarray) -> np.ndarray:
