@@ -497,6 +497,9 @@ def _simulation(cert: dict[str, Any], sim: SimData | None, trajectories: list[st
              "certificate claims is tested here; the baselines' violations are measured, not claimed.")
     skipped = [para(f"{name}: {why}.") for name, why in sim.metrics.get("skipped", {}).items()]
     blocks = [*skipped, para(f"Gains of the proposed controller: {gains_label(cert)}.")]
+    excursions = _excursions_table(sim)
+    if excursions is not None:
+        blocks.append(excursions)
     cases = _cases_table(sim)
     if cases is not None:
         blocks.append(cases)
@@ -518,6 +521,20 @@ def _simulation(cert: dict[str, Any], sim: SimData | None, trajectories: list[st
     for name, caption in figure_captions(sim):
         blocks.append({"kind": "figure", "name": name, "caption": caption})
     return blocks
+
+
+def _excursions_table(sim: SimData) -> dict[str, Any] | None:
+    """Where a reference leaves the certified q ranges (``reference[].q_range_excursions`` of metrics.json): the
+    runs along it are not covered by the certificate there."""
+    rows = [[ref["trajectory"], f"q{e['joint']}", f"[{angle(e['range'][0])}, {angle(e['range'][1])}]",
+             f"{num(e['t_first'], 3)} to {num(e['t_last'], 3)}", pct(e["share"], 1), num(e["worst"], 3)]
+            for ref in sim.metrics["reference"] for e in ref.get("q_range_excursions") or []]
+    if not rows:
+        return None
+    return table("tab-excursions", "References outside the certified q ranges: the runs along them are not "
+                 "covered by the certificate there", ["Reference", "Angle", "Certified range [rad]",
+                                                      "Outside for t in [s]", "Share of t", "By up to [rad]"],
+                 rows, note="Read on a grid of the reference (a flag, not a claim of the certificate).")
 
 
 def _cases_table(sim: SimData) -> dict[str, Any] | None:

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from sim.metrics import mass_tag
+from sim.trajectories import outside_q_ranges
 from verify.certificate import SCHEMA_VERSION, seal, software_versions
 from verify.model import forward_kinematics, inverse_kinematics
 from verify.spec import default_spec, spec_from_dict, spec_sha256, spec_to_dict
@@ -202,11 +203,18 @@ def fixture_sim_chain(folder: Path, cert: dict[str, Any], dt: float = 0.01) -> d
     for ti, traj in enumerate(spec.trajectory):
         t = np.arange(0.0, traj.tf + dt / 2, dt)
         w = 2 * np.pi * t / traj.tf
-        r = mid + 0.2 * np.sin(w[:, None] + np.arange(n)[None, :])  # inside the q ranges of the fixture's specs
+        # the first reference stays inside narrow q ranges (±0.45 rad about their middle), the others leave them
+        r = mid + (0.2 if ti == 0 else 0.6) * np.sin(w[:, None] + np.arange(n)[None, :])
         rdot = np.gradient(r, t, axis=0)
         rddot = np.gradient(rdot, t, axis=0)
         u_ref = 5 * rddot + 0.5 * rdot + 3.0
-        reference.append({"trajectory": traj.name, "INU": float(np.trapezoid(np.linalg.norm(u_ref, axis=1), t))})
+        outside = outside_q_ranges(r, spec.uncertainty.q)
+        excursions = [{"joint": k + 2, "range": list(spec.uncertainty.q[k]), "t_first": float(t[bad[0]]),
+                       "t_last": float(t[bad[-1]]), "share": float(bad.size / t.size),
+                       "worst": float(outside[:, k].max())}
+                      for k in range(n - 1) if (bad := np.flatnonzero(outside[:, k] > 0)).size]
+        reference.append({"trajectory": traj.name, "INU": float(np.trapezoid(np.linalg.norm(u_ref, axis=1), t)),
+                          "q_range_excursions": excursions})
         for ci, ctl in enumerate(controllers):
             for ki, (case, pi) in enumerate(_cases(cert).items()):
                 rate = 6.0 + 2 * ci + ki + ti
@@ -219,9 +227,11 @@ def fixture_sim_chain(folder: Path, cert: dict[str, Any], dt: float = 0.01) -> d
                 np.savez(folder / f"{name}.npz", t=t, q=q, qdot=rdot + np.gradient(e, t, axis=0), r=r, rdot=rdot,
                          rddot=rddot, e=e, s=s, u=u, K=K, ee=_tip(lengths, q), ee_ref=_tip(lengths, r))
                 inside = np.abs(s) <= delta
+                q_ok = [bool(v) for v in np.all(outside_q_ranges(q, spec.uncertainty.q) == 0, axis=0)]
                 runs.append({
                     "name": name, "controller": ctl, "trajectory": traj.name, "case": case, "pi": pi, "phi": phi,
-                    "in_certified_box": True, "parameters_in_box": True, "q_in_box": [True] * (n - 1),
+                    "in_certified_box": all(q_ok), "parameters_in_box": True, "q_in_box": q_ok,
+                    "q2_in_box": q_ok[0],
                     "INE": float(np.trapezoid(np.linalg.norm(e, axis=1), t)),
                     "INU": float(np.trapezoid(np.linalg.norm(u, axis=1), t)),
                     "peak_torque": [float(v) for v in np.max(np.abs(u), axis=0)],

@@ -19,6 +19,7 @@ from test_reports import _not_blank, _open, _problems, chromium_page
 from reports import ReportInputError, load_sim, render_report, write_report
 from reports.content import build_content, margin_text
 from reports.fmt import num
+from sim.metrics import box_label
 from verify.certificate import write_certificate
 from verify.spec import load_spec
 
@@ -246,3 +247,22 @@ def test_no_certificate_report_says_undecided_with_the_baselines(tmp_path):
     assert len([h for h in _table(content, "tab-sim")["header"] if h.startswith("Peak")]) == 4
     prov = dict((r[0], _text(r[1])) for r in _table(content, "tab-prov")["rows"])
     assert prov["certificate"].startswith("none") and "certificate sha256" not in prov
+
+
+def test_references_outside_the_q_ranges_are_flagged(arm3):
+    """The fixture's second reference leaves the narrow q ranges: the report lists by how much (cross-checked on
+    the reference's own samples) and its runs are marked outside the certified box."""
+    rows = _table(arm3["content"], "tab-excursions")["rows"]
+    (lo2, hi2), (lo3, hi3) = ARM3_Q
+    for traj in {m["trajectory"] for m in arm3["metrics"]["runs"]}:
+        run = next(m for m in arm3["metrics"]["runs"] if m["trajectory"] == traj)
+        r = arm3["sim"].runs[run["name"]]["r"]
+        worst = [max(float(np.max(r[:, k] - hi)), float(np.max(lo - r[:, k]))) for k, (lo, hi) in
+                 ((1, (lo2, hi2)), (2, (lo3, hi3)))]
+        listed = {row[1]: row for row in rows if row[0] == traj}
+        for k, w in zip(("q2", "q3"), worst, strict=True):
+            assert (k in listed) == (w > 0), (traj, k, w)
+            if w > 0:
+                assert listed[k][5] == num(w, 3)
+        box = {row[3] for row in _table(arm3["content"], "tab-sim")["rows"] if row[0] == traj}
+        assert box == {box_label(run)} and box_label(run).startswith("yes" if max(worst) <= 0 else "no ("), box
