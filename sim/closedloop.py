@@ -1,14 +1,22 @@
-"""The closed loop: the true Lagrangian plant driven by a control law, integrated by CVODES.
+"""The closed loop: the true n-joint plant driven by a control law, integrated by CVODES.
 
-Plant: M(q; m) q̈ + N(q, q̇; m) = u + d(t) with the true masses m = M̃ (1 + s) (the model of :mod:`verify.model`)
-and the spec's torque disturbance d (:mod:`sim.disturbance`; none by default). The controller sees the state plus
-the spec's measurement noise (none by default); s, ṡ and the metrics are those of the true state.
-State x = (q, q̇); the integrator parameter p = (m, disturbance parameters, noise samples) (the last two only when
-the spec has them), so one integrator serves every mass case, amplitude and realisation, and the batch mode maps
-it over many. The integrands of INE = ∫‖e‖₂ dt, INU = ∫‖u‖₂ dt and ∫‖u‖₂² dt (for the
-signal-norm reading INU_L2 = (∫‖u‖₂² dt)^½, see :data:`sim.metrics.INU_READINGS`) are CVODES quadratures
-(included in its error control). The loop is stiff (tanh slope 1000): CVODES BDF with Newton and the exact
-Jacobian that CasADi generates.
+Plant (:class:`verify.chain.ChainModel`): M(q; π) q̈ + N(q, q̇; π) + g(q; π) + F_s(q̇; φ) = u + d(t) with every
+uncertain parameter at the run's value (π = masses, inertias, payload; φ = viscous and Coulomb friction,
+:mod:`sim.cases`) and the spec's torque disturbance d (:mod:`sim.disturbance`; none by default). The Coulomb
+term f∘sign(q̇) is smoothed to f∘tanh(q̇/v_s), v_s = ``simulation.coulomb_smoothing``: a discontinuous right-hand
+side would make CVODES crawl through every velocity reversal. This stays inside what the certificate's gain bound
+covers: the proposed controller's Fo uses the same smoothing (:func:`sim.controllers.proposed_law`), so the
+friction mismatch is δF = δb∘q̇ + δf∘tanh(q̇/v_s) and |δF_i| ≤ Δb_i |q̇_i| + Δf_i, within the bound
+Δb_i |q̇_i| + Δf_i (+ f_o,i at q̇_i = 0) of :func:`verify.gains.mismatch_bound`.
+
+The controller sees the state plus the spec's measurement noise (none by default); s, ṡ and the metrics are those
+of the true state. State x = (q, q̇) (2n); the integrator parameter p = (π, φ, disturbance parameters, noise
+samples) (the last two only when the spec has them), so one integrator serves every parameter point, amplitude and
+realisation, and the batch mode maps it over many. q̈ solves M q̈ = rhs by a symbolic LDLᵀ factorisation of the
+symmetric positive definite M (:func:`solve_spd`; no explicit inverse). The integrands of INE = ∫‖e‖₂ dt,
+INU = ∫‖u‖₂ dt and ∫‖u‖₂² dt (for the signal-norm reading INU_L2 = (∫‖u‖₂² dt)^½, see
+:data:`sim.metrics.INU_READINGS`) are CVODES quadratures (included in its error control). The loop is stiff (tanh
+slope 1000): CVODES BDF with Newton and the exact Jacobian that CasADi generates.
 """
 
 from __future__ import annotations
@@ -21,16 +29,31 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from verify.model import ArmModel, forward_kinematics, inv2
 from verify.spec import Spec
 
-from .controllers import ControlLaw, sliding_variable
+from .cases import Point, point_from_masses
+from .controllers import ControlLaw, chain_model, sliding_variable, smoothed_friction
 from .disturbance import Disturbance, noise_interpolant, noise_samples
 from .errors import SimError
 from .trajectories import Reference
 
-__all__ = ["ClosedLoop", "RunResult", "output_grid"]
+__all__ = ["ClosedLoop", "RunResult", "output_grid", "solve_spd", "SOLVERS"]
 _STATS = ("nsteps", "nfevals", "nlinsetups", "netfails", "nncfails", "nniters", "n_call_jacF")
+SOLVERS = ("ldl", "solve")
+
+
+def solve_spd(M, b, method: str = "ldl"):
+    """x with M x = b for a symmetric positive definite SX matrix M, without forming M⁻¹.
+
+    ``ldl``: CasADi's symbolic LDLᵀ factorisation (no pivoting needed for SPD M) and its triangular solves;
+    ``solve``: :func:`casadi.solve` (cofactor inverse up to 3×3, a symbolic QR beyond).
+    """
+    if method == "ldl":
+        D, LT, perm = ca.ldl(M)
+        return ca.ldl_solve(b, D, LT, perm)
+    if method == "solve":
+        return ca.solve(M, b)
+    raise ValueError(f"method = {method!r}: one of {', '.join(SOLVERS)}")
 
 
 def output_grid(tf: float, dt: float) -> np.ndarray:
@@ -40,7 +63,8 @@ def output_grid(tf: float, dt: float) -> np.ndarray:
 
 @dataclass
 class RunResult:
-    """One simulated run: arrays on the output grid (each (n, 2) except t), the quadratures, solver stats."""
+    """One simulated run: arrays on the output grid (each (N, n) except t (N,), ee/ee_ref (N, 2)), the
+    quadratures, solver stats and the parameter point."""
 
     controller: str
     trajectory: str
@@ -50,6 +74,7 @@ class RunResult:
     INU: float
     INU_L2: float
     stats: dict[str, Any] = field(default_factory=dict)
+    point: Point | None = None
 
 
 class ClosedLoop:
@@ -57,19 +82,23 @@ class ClosedLoop:
 
     Parameters
     ----------
-    spec : the design (tolerances and output step from ``spec.simulation``, λ from ``spec.controller``).
-    model : the arm.
+    spec : the design (tolerances, output step and Coulomb smoothing from ``spec.simulation``, λ from
+        ``spec.controller``).
+    model : the arm's :class:`verify.chain.ChainModel` (anything else: the chain model of ``spec.arm``).
     ref : the validated reference.
     law : the control law.
     max_num_steps : CVODES step budget for the whole horizon.
     horizon : end time of the run (default: the reference's tf); a shorter horizon is for quick checks.
+    solver : how q̈ is solved from M q̈ = rhs (:func:`solve_spd`).
     """
 
-    def __init__(self, spec: Spec, model: ArmModel, ref: Reference, law: ControlLaw, *,
-                 max_num_steps: int = 500000, horizon: float | None = None):
+    def __init__(self, spec: Spec, model: Any, ref: Reference, law: ControlLaw, *,
+                 max_num_steps: int = 500000, horizon: float | None = None, solver: str = "ldl"):
+        model = chain_model(spec, model)
         self.spec, self.model, self.ref, self.law = spec, model, ref, law
         self.name = f"{law.name}-{ref.trajectory.name}"
         sim = spec.simulation
+        self.n = n = model.n
         self.horizon = ref.tf if horizon is None else float(horizon)
         if not 0 < self.horizon <= ref.tf:
             raise SimError(f"horizon = {horizon!r}: must be in (0, tf = {ref.tf}]")
@@ -77,22 +106,25 @@ class ClosedLoop:
         self.disturbance = Disturbance.from_spec(sim)
         self.noisy = any(v > 0 for v in (*sim.noise_q, *sim.noise_qdot))
         nd = self.disturbance.n_params
-        t, x = ca.SX.sym("t"), ca.SX.sym("x", 4)
-        p = ca.SX.sym("p", 2 + nd + (4 * self.tgrid.size if self.noisy else 0))
-        m = p[:2]
-        q, qd = x[:2], x[2:]
+        self._ntheta = ntheta = model.pi_o.size + 2 * n  # (π, φ)
+        t, x = ca.SX.sym("t"), ca.SX.sym("x", 2 * n)
+        p = ca.SX.sym("p", ntheta + nd + (2 * n * self.tgrid.size if self.noisy else 0))
+        q, qd = x[:n], x[n:]
         lam = ca.DM(np.asarray(spec.controller.lambda_, dtype=float))
+        v_s = sim.coulomb_smoothing
 
-        def loop(r, rd, rdd, d, noise):
+        def loop(theta, r, rd, rdd, d, noise):
+            pi, phi = theta[:model.pi_o.size], theta[model.pi_o.size:]
             # the controller acts on the measured state; s and ṡ are the true ones (what the claims are about)
-            u, K, _ = law.function(q + noise[:2], qd + noise[2:], r, rd, rdd)
-            qdd = ca.mtimes(inv2(model.M(q, m)), u + d - model.N(q, qd, m))
+            u, K, _ = law.function(q + noise[:n], qd + noise[n:], r, rd, rdd)
+            rhs = u + d - model.N(q, qd, pi) - model.g(q, pi) - smoothed_friction(qd, phi, v_s)
+            qdd = solve_spd(model.M(q, pi), rhs, solver)
             return {"e": q - r, "s": sliding_variable(q, qd, r, rd, spec.controller.lambda_),
                     "sdot": qdd - rdd + lam * (qd - rd), "u": u, "K": K, "qdd": qdd}
 
         _, r, rd, rdd = ref.symbolic(t)
-        noise = noise_interpolant(self.tgrid)(t, p[2 + nd:]) if self.noisy else ca.DM.zeros(4)
-        cl = loop(r, rd, rdd, self.disturbance.expression(t, p[2:2 + nd]), noise)
+        noise = noise_interpolant(self.tgrid, 2 * n)(t, p[ntheta + nd:]) if self.noisy else ca.DM.zeros(2 * n)
+        cl = loop(p[:ntheta], r, rd, rdd, self.disturbance.expression(t, p[ntheta:ntheta + nd]), noise)
         # common-subexpression elimination: the reference, controller and plant share many terms (≈ -30 % work)
         dae = {"t": t, "x": x, "p": p, "ode": ca.cse(ca.vertcat(qd, cl["qdd"])),
                "quad": ca.cse(ca.vertcat(ca.norm_2(cl["e"]), ca.norm_2(cl["u"]), ca.sumsqr(cl["u"])))}
@@ -102,36 +134,41 @@ class ClosedLoop:
         self._fname = "cl_" + re.sub(r"[^A-Za-z0-9]+", "_", self.name).strip("_")
         self.integrator = ca.integrator(self._fname, "cvodes", dae, 0.0, self.tgrid, self._opts)
         # the outputs take the reference as data: it is evaluated once per loop, not once per run
-        rs, rds, rdds = ca.SX.sym("r", 2), ca.SX.sym("rd", 2), ca.SX.sym("rdd", 2)
-        ds, ns = ca.SX.sym("d", 2), ca.SX.sym("n", 4)
-        out = loop(rs, rds, rdds, ds, ns)
+        th = ca.SX.sym("theta", ntheta)
+        rs, rds, rdds = ca.SX.sym("r", n), ca.SX.sym("rd", n), ca.SX.sym("rdd", n)
+        ds, ns = ca.SX.sym("d", n), ca.SX.sym("n", 2 * n)
+        out = loop(th, rs, rds, rdds, ds, ns)
         names = ["e", "s", "sdot", "u", "K"]
-        ee = ca.vertcat(*forward_kinematics(model.lengths, q))
         # one stacked output: a single DM -> numpy conversion per run instead of one per array
-        self._output_names = (*names, "ee")
-        self.outputs = ca.Function("outputs", [x, m, rs, rds, rdds, ds, ns],
-                                   [ca.cse(ca.vertcat(*[out[k] for k in names], ee))],
-                                   ["x", "m", "r", "rd", "rdd", "d", "n"], ["y"])
+        self._output_names = names
+        self.outputs = ca.Function("outputs", [x, th, rs, rds, rdds, ds, ns],
+                                   [ca.cse(ca.vertcat(*[out[k] for k in names], model.tip(q)))],
+                                   ["x", "theta", "r", "rd", "rdd", "d", "n"], ["y"])
         self._reference = ref.evaluate(self.tgrid)
         self._outputs_on_grid = self.outputs.map(self.tgrid.size)
         self.rhs = ca.Function("rhs", [t, x, p], [dae["ode"]], ["t", "x", "p"], ["xdot"])
-        self.x0 = np.concatenate([ref.q0, np.zeros(2)])  # at rest at the IK of the start point
+        self.x0 = np.concatenate([np.asarray(ref.q0, dtype=float).reshape(n), np.zeros(n)])  # at rest at r(0)
 
-    def parameters(self, masses, *, amplitude=None, disturbance_seed: int | None = None,
+    def point(self, where) -> Point:
+        """A :class:`~sim.cases.Point` as is, or masses (n,) with every other parameter nominal."""
+        return where if isinstance(where, Point) else point_from_masses(self.spec, where)
+
+    def parameters(self, point, *, amplitude=None, disturbance_seed: int | None = None,
                    noise: np.ndarray | None = None) -> np.ndarray:
-        """The integrator parameter p for true masses ``masses`` (2,).
+        """The integrator parameter p for ``point`` (a :class:`~sim.cases.Point`, or true masses (n,)).
 
-        ``amplitude`` (2,) and ``disturbance_seed`` default to the spec's; ``noise`` (n_grid, 4) defaults to the
+        ``amplitude`` (n,) and ``disturbance_seed`` default to the spec's; ``noise`` (N, 2n) defaults to the
         spec's noise realisation. Both are ignored when the spec has no disturbance / no noise.
         """
-        parts = [np.asarray(masses, dtype=float).reshape(2), self.disturbance.params(amplitude, disturbance_seed)]
+        pt = self.point(point)
+        parts = [pt.pi, pt.phi, self.disturbance.params(amplitude, disturbance_seed)]
         if self.noisy:
             noise = noise_samples(self.spec.simulation, self.tgrid.size) if noise is None else noise
-            parts.append(np.asarray(noise, dtype=float).reshape(self.tgrid.size, 4).ravel())
+            parts.append(np.asarray(noise, dtype=float).reshape(self.tgrid.size, 2 * self.n).ravel())
         return np.concatenate(parts)
 
     def _call(self, fun: ca.Function, p: np.ndarray, where: str, x0: np.ndarray | None = None) -> dict[str, ca.DM]:
-        if p.size == 2:
+        if p.size == self.n:  # masses
             p = self.parameters(p)
         try:
             res = fun(x0=self.x0 if x0 is None else x0, p=p)
@@ -149,56 +186,68 @@ class ClosedLoop:
                 raise SimError(f"integrator returned non-finite {key} for {where}")
         return res
 
-    def simulate(self, masses, *, amplitude=None, disturbance_seed: int | None = None,
+    def simulate(self, point, *, amplitude=None, disturbance_seed: int | None = None,
                  noise: np.ndarray | None = None, offset=None) -> RunResult:
-        """One run with true masses ``masses`` (2,); outputs on the grid and the INE/INU quadratures.
+        """One run at ``point`` (a :class:`~sim.cases.Point`, or true masses (n,) with the rest nominal); outputs on
+        the grid and the INE/INU quadratures.
 
-        ``amplitude``, ``disturbance_seed`` and ``noise`` as in :meth:`parameters`; ``offset`` (2,) shifts q(0)
+        ``amplitude``, ``disturbance_seed`` and ``noise`` as in :meth:`parameters`; ``offset`` (n,) shifts q(0)
         from the reference's start (the arm still starts at rest).
         """
-        masses = np.asarray(masses, dtype=float).reshape(2)
-        p = self.parameters(masses, amplitude=amplitude, disturbance_seed=disturbance_seed, noise=noise)
+        n = self.n
+        pt = self.point(point)
+        p = self.parameters(pt, amplitude=amplitude, disturbance_seed=disturbance_seed, noise=noise)
         x0 = self.x0.copy()
         if offset is not None:
-            x0[:2] += np.asarray(offset, dtype=float).reshape(2)
-        where = f"{self.name} with masses {masses.tolist()}"
+            x0[:n] += np.asarray(offset, dtype=float).reshape(n)
+        where = f"{self.name} with masses {pt.masses().tolist()}" if pt.mass_scale is not None or \
+            pt.name == "masses" else f"{self.name} at case {pt.name!r}"
         res = self._call(self.integrator, p, where, x0)
         X = res["xf"].full()
         Q = res["qf"].full()
         stats = self.integrator.stats()
         refs = self._reference
         nd = self.disturbance.n_params
-        d = self.disturbance.evaluate(self.tgrid, p[2:2 + nd])
-        n = p[2 + nd:].reshape(-1, 4) if self.noisy else np.zeros((self.tgrid.size, 4))
-        outs = self._outputs_on_grid(X, masses, refs["r"].T, refs["rdot"].T, refs["rddot"].T, d.T, n.T)
-        arrays = {"t": self.tgrid.copy(), "q": X[:2].T.copy(), "qdot": X[2:].T.copy(),
+        th = self._ntheta
+        d = self.disturbance.evaluate(self.tgrid, p[th:th + nd])
+        ns = p[th + nd:].reshape(-1, 2 * n) if self.noisy else np.zeros((self.tgrid.size, 2 * n))
+        outs = self._outputs_on_grid(X, p[:th], refs["r"].T, refs["rdot"].T, refs["rddot"].T, d.T, ns.T)
+        arrays = {"t": self.tgrid.copy(), "q": X[:n].T.copy(), "qdot": X[n:].T.copy(),
                   "r": refs["r"].copy(), "rdot": refs["rdot"].copy(), "rddot": refs["rddot"].copy(),
                   "ee_ref": refs["p"].copy(), "d": d}
         Y = outs.full().T
-        arrays.update({k: Y[:, 2 * j:2 * j + 2].copy() for j, k in enumerate(self._output_names)})
-        return RunResult(self.law.name, self.ref.trajectory.name, masses, arrays,
+        arrays.update({k: Y[:, n * j:n * j + n].copy() for j, k in enumerate(self._output_names)})
+        arrays["ee"] = Y[:, n * len(self._output_names):].copy()
+        return RunResult(self.law.name, self.ref.trajectory.name, pt.masses().copy(), arrays,
                          INE=float(Q[0, -1]), INU=float(Q[1, -1]), INU_L2=math.sqrt(float(Q[2, -1])),
-                         stats={k: int(stats[k]) for k in _STATS if k in stats})
+                         stats={k: int(stats[k]) for k in _STATS if k in stats}, point=pt)
 
-    def simulate_batch(self, masses, threads: int = 2) -> dict[str, np.ndarray]:
-        """Many runs in one call: ``masses`` (n, 2) -> INE (n,), INU (n,), final state xf (n, 4).
+    def simulate_batch(self, points, threads: int = 2) -> dict[str, np.ndarray]:
+        """Many runs in one call: ``points`` (masses (m, n), or a list of :class:`~sim.cases.Point`) -> INE (m,),
+        INU (m,), final state xf (m, 2n).
 
         The integrator (output at tf only) is mapped over the samples with CasADi ``map`` on ``threads``
         threads. If the batch fails, the samples are rerun one by one to name the one that fails.
         """
-        masses = np.atleast_2d(np.asarray(masses, dtype=float))
-        if masses.shape[1] != 2:
-            raise SimError(f"simulate_batch: masses must have shape (n, 2), got {masses.shape}")
-        n = masses.shape[0]
+        if isinstance(points, list | tuple) and points and isinstance(points[0], Point):
+            pts = list(points)
+        else:
+            masses = np.atleast_2d(np.asarray(points, dtype=float))
+            if masses.shape[1] != self.n:
+                raise SimError(f"simulate_batch: masses must have shape (m, {self.n}), got {masses.shape}")
+            pts = [point_from_masses(self.spec, m) for m in masses]
+        m = len(pts)
         final = ca.integrator(self._fname + "_final", "cvodes", self._dae, 0.0, [self.horizon], self._opts)
-        batch = final.map(n, "thread", max(1, int(threads)))
+        batch = final.map(m, "thread", max(1, int(threads)))
+        P = np.stack([self.parameters(pt) for pt in pts], 1)
         try:
-            res = batch(x0=np.tile(self.x0[:, None], (1, n)), p=np.stack([self.parameters(m) for m in masses], 1))
+            res = batch(x0=np.tile(self.x0[:, None], (1, m)), p=P)
         except RuntimeError:
-            for k in range(n):
-                self._call(final, masses[k], f"{self.name} batch sample {k} with masses {masses[k].tolist()}")
+            for k in range(m):
+                self._call(final, P[:, k], f"{self.name} batch sample {k} with masses {pts[k].masses().tolist()}")
             raise SimError(f"integrator failed in the batch of {self.name}") from None
         Q, X = np.asarray(res["qf"]), np.asarray(res["xf"])
         if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(X))):
             raise SimError(f"integrator returned non-finite values in the batch of {self.name}")
-        return {"masses": masses, "INE": Q[0].copy(), "INU": Q[1].copy(), "xf": X.T.copy()}
+        return {"masses": np.array([pt.masses() for pt in pts]), "INE": Q[0].copy(), "INU": Q[1].copy(),
+                "xf": X.T.copy()}

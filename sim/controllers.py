@@ -1,7 +1,9 @@
-"""The three controllers of paper Section IV, on the same sliding variables s = ė + λe, e = q - r.
+"""The three controllers of paper Section IV for an n-joint arm, on the same sliding variables s = ė + λe, e = q - r.
 
-``proposed`` (eq 23, 26)
-    u = Mo(q)·V + No(q, q̇),  V = -K ∘ tanh(slope·s),  K = (τI - B)⁻¹ |φ̂(q, q̇, ṙ, r̈)| (:mod:`verify.gains`).
+``proposed`` (eq 23, 26, with the nominal gravity and friction)
+    u = Mo(q)·V + No(q, q̇) + go(q) + Fo(q̇),  V = -K ∘ tanh(slope·s),  K = (τI - B)⁻¹ |φ̂(q, q̇, ṙ, r̈)|
+    (:mod:`verify.gains`); Mo, No, go at the nominal π, Fo = b_o∘q̇ + f_o∘tanh(q̇/v_s) with the plant's smoothing
+    v_s (:func:`smoothed_friction`).
 
 ``componentwise`` (relay law of ref [60], smoothed like eq 26)
     u_i = -U_i · tanh(slope·s_i).
@@ -12,22 +14,30 @@
 Gains of the two baselines. Ref [60] (most likely Utkin, Guldner & Shi, *Sliding Mode Control in
 Electro-Mechanical Systems*, robotics chapter) is not available here, so the existence conditions are derived
 in that tradition: with the Lyapunov function W = ½ sᵀ M(q) s (M the true, symmetric positive definite mass
-matrix), along the plant M q̈ + N = u,
+matrix), along the plant M q̈ + N + g + F = u + d,
 
-    Ẇ = sᵀ (u + f),   f = -N(q, q̇) - M(q)(r̈ - λė) + ½ Ṁ(q, q̇) s.
+    Ẇ = sᵀ (u + f),   f = d - N - g - F - M(q)(r̈ - λė) + ½ Ṁ(q, q̇) s.
 
 The relay law gives Ẇ ≤ -Σ_i |s_i| (U_i - |f_i|) and the unit-vector law Ẇ ≤ -‖s‖ (U0 - ‖f‖), so a sliding
 mode exists on s = 0 where U_i > |f_i| (resp. U0 > ‖f‖). On the manifold near the reference (e, ė, s → 0)
-f → -τ_ref(t; m) with τ_ref = M(r; m) r̈ + N(r, ṙ; m), the equivalent control. Hence, for the same uncertainty
-box (true masses m_i ∈ M̃_i·[1 - c_i, 1 + c_i]) and the reference at hand,
+f → d - τ_ref(t; θ), τ_ref = M(r) r̈ + N(r, ṙ) + g(r) + F(ṙ) the equivalent control, θ = (π, φ). Hence, for the
+spec's parameter box, its disturbance bound d̄ and the reference at hand,
 
-    U_i = max_{t, m} |τ_ref,i(t; m)| + η_i,      U0 = max_{t, m} ‖τ_ref(t; m)‖₂ + ‖η‖₂     (η read in N·m).
+    U_i = max_t max_box |τ_ref,i(t; θ)| + d̄_i + η_i,      U0 = max_t max_box ‖τ_ref(t; θ)‖₂ + ‖d̄‖₂ + ‖η‖₂
 
-τ_ref is affine in m, so |τ_ref,i| and ‖τ_ref‖₂ are convex in m and their maxima over the box are at its four
-vertices; over t the maximum is taken on a dense grid refined by a bounded local search. These are design
-gains of the baselines, not a certificate: constant gains cannot guarantee reaching from every initial error,
-and the simulation reports whatever reachability the runs show. ``simulation.componentwise_gain`` and
-``simulation.vector_gain`` override them.
+(η read in N·m). τ_ref is affine in θ (:mod:`verify.chain`), τ_ref = τ_o + Σ_k δθ_k ∂τ_ref/∂θ_k, so over the box
+|δθ_k| ≤ Δθ_k, in any dimension and without enumerating vertices,
+
+    max_box |τ_ref,i| = |τ_o,i| + Σ_k Δθ_k |∂τ_ref,i/∂θ_k|     (exact: each δθ_k takes the sign that adds).
+
+‖τ_ref‖₂ is convex in θ, so its maximum over the box is at a vertex: with at most :data:`MAX_VERTEX_PARAMETERS`
+uncertain parameters every vertex is evaluated (exact, as for the paper's four mass vertices); with more, the
+upper bound ‖(max_box |τ_ref,i|)_i‖₂ ≥ ‖τ_ref‖₂ is used: a safe (larger) design gain, not the maximum. The box
+radii Δθ_k are those of :mod:`verify.chain` (rounded up). Over t the maximum is taken on a dense grid refined by a
+bounded local search (Coulomb friction enters τ_ref through sign(ṙ), as in :meth:`verify.chain.ChainModel.F`).
+These are design gains of the baselines, not a certificate: constant gains cannot guarantee reaching from every
+initial error, and the simulation reports whatever reachability the runs show. ``simulation.componentwise_gain``
+and ``simulation.vector_gain`` override them.
 """
 
 from __future__ import annotations
@@ -40,30 +50,34 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from verify.chain import ChainModel, friction_basis, inertia_basis, parameter_names
 from verify.gains import GainLaw
-from verify.model import ArmModel
 from verify.spec import Spec
 
 from .errors import SimError
 from .trajectories import Reference
 
-__all__ = ["ControlLaw", "sliding_variable", "proposed_law", "componentwise_law", "vector_law",
-           "baseline_gains", "control_law", "LAWS"]
+__all__ = ["ControlLaw", "sliding_variable", "smoothed_friction", "chain_model", "reference_torque",
+           "proposed_law", "componentwise_law", "vector_law", "baseline_gains", "box_radii", "control_law", "LAWS",
+           "MAX_VERTEX_PARAMETERS"]
 
 LAWS = {
-    "proposed": "u = Mo(q) V + No(q, qd), V = -K o tanh(slope s), K = (tau I - B)^-1 |phi_hat|",
+    "proposed": "u = Mo(q) V + No(q, qd) + go(q) + Fo(qd), V = -K o tanh(slope s), K = (tau I - B)^-1 |phi_hat|",
     "componentwise": "u_i = -U_i tanh(slope s_i)",
     "vector": "u = -U0 s / (||s||_2 + 1/slope)",
 }
 
 _GRID = 20001  # time samples for the maxima of the existence conditions
+MAX_VERTEX_PARAMETERS = 8
+"""Up to this many uncertain parameters (2^8 = 256 vertices) max ‖τ_ref‖₂ over the box is taken at every vertex."""
+_REFINE = 8  # vertices (best on the grid first) whose time maximum is refined by the local search
 
 
 @dataclass(frozen=True)
 class ControlLaw:
-    """A controller as a CasADi Function (q, qd, r, rd, rdd) -> (u, K, s), all 2-vectors.
+    """A controller as a CasADi Function (q, qd, r, rd, rdd) -> (u, K, s), all n-vectors.
 
-    ``K`` is the gain in force at that state: K(t) for ``proposed``, (U1, U2) or (U0, U0) for the baselines.
+    ``K`` is the gain in force at that state: K(t) for ``proposed``, U or (U0, ..., U0) for the baselines.
     ``gains`` records the constants used (JSON-able).
     """
 
@@ -73,26 +87,62 @@ class ControlLaw:
     gains: dict[str, Any] = field(default_factory=dict)
 
 
+def chain_model(spec: Spec, model: Any = None) -> ChainModel:
+    """``model`` if it is the spec's :class:`~verify.chain.ChainModel`, else a new one for ``spec.arm``.
+
+    (Callers that still pass a :class:`verify.model.ArmModel` get the chain model of the same arm.)
+    """
+    return model if isinstance(model, ChainModel) and model.arm == spec.arm else ChainModel(spec.arm)
+
+
+def smoothed_friction(qd, phi, v_s: float):
+    """F_s(q̇; φ) = b∘q̇ + f∘tanh(q̇/v_s): the Coulomb term f∘sign(q̇) smoothed on the scale v_s (rad/s)."""
+    n = qd.shape[0]
+    return phi[:n] * qd + phi[n:] * ca.tanh(qd / v_s)
+
+
+def reference_torque(ref: Reference, model: ChainModel) -> ca.Function:
+    """τ_ref(t, π, φ) = M(r) r̈ + N(r, ṙ) + g(r) + F(ṙ): the inverse dynamics along the reference (Coulomb by
+    sign(ṙ), as :meth:`ChainModel.F`).
+
+    It is the torque a perfect tracker spends and, on the sliding manifold near the reference, the equivalent
+    control of any sliding-mode law on s = ė + λe. (The contract's ``Reference.torque(model)``; written here from
+    ``ref.symbolic`` so that it serves any reference object with that method.)
+    """
+    n = model.n
+    t, pi, phi = ca.SX.sym("t"), ca.SX.sym("pi", model.pi_o.size), ca.SX.sym("phi", 2 * n)
+    _, r, rdot, rddot = ref.symbolic(t)
+    return ca.Function("torque", [t, pi, phi], [model.tau(r, rdot, rddot, pi, phi)], ["t", "pi", "phi"], ["tau"])
+
+
 def sliding_variable(q, qd, r, rd, lambda_):
     """s = ė + λe with e = q - r (eq 15)."""
     return (qd - rd) + ca.DM(np.asarray(lambda_, dtype=float)) * (q - r)
 
 
-def _symbols():
-    return [ca.SX.sym(n, 2) for n in ("q", "qd", "r", "rd", "rdd")]
+def _symbols(n: int):
+    return [ca.SX.sym(name, n) for name in ("q", "qd", "r", "rd", "rdd")]
 
 
 def _function(name: str, args, u, K, s) -> ca.Function:
     return ca.Function(name, args, [u, K, s], ["q", "qd", "r", "rd", "rdd"], ["u", "K", "s"])
 
 
-def proposed_law(spec: Spec, model: ArmModel, gains: GainLaw) -> ControlLaw:
-    """Eq (23) with the smoothed switching of eq (26) and K(t) from the certificate's gain law."""
-    q, qd, r, rd, rdd = args = _symbols()
+def proposed_law(spec: Spec, model: Any, gains: GainLaw) -> ControlLaw:
+    """Eq (23) with the nominal gravity and friction, the smoothed switching of eq (26) and K(t) from the
+    certificate's gain law.
+
+    Fo uses the plant's smoothing, so the friction mismatch is δF = δb∘q̇ + δf∘tanh(q̇/v_s) and
+    |δF_i| ≤ Δb_i |q̇_i| + Δf_i: inside the bound |w|⁺ of :func:`verify.gains.mismatch_bound`.
+    """
+    model = chain_model(spec, model)
+    q, qd, r, rd, rdd = args = _symbols(model.n)
     s = sliding_variable(q, qd, r, rd, spec.controller.lambda_)
     K = gains.K(q, qd, rd, rdd)
     V = -K * ca.tanh(spec.controller.tanh_slope * s)
-    u = ca.mtimes(model.M_o(q), V) + model.N_o(q, qd)
+    pi_o, phi_o = ca.DM(model.pi_o), ca.DM(model.phi_o)
+    u = (ca.mtimes(model.M(q, pi_o), V) + model.N(q, qd, pi_o) + model.g(q, pi_o)
+         + smoothed_friction(qd, phi_o, spec.simulation.coulomb_smoothing))
     return ControlLaw("proposed", LAWS["proposed"], _function("proposed", args, u, K, s),
                       {"formulation": gains.formulation, "inverse": gains.inverse.tolist(),
                        "M_inv_upper": gains.M_inv_upper.tolist(), "tau": gains.tau})
@@ -100,7 +150,7 @@ def proposed_law(spec: Spec, model: ArmModel, gains: GainLaw) -> ControlLaw:
 
 def componentwise_law(spec: Spec, U) -> ControlLaw:
     """The smoothed relay law u_i = -U_i tanh(slope s_i)."""
-    q, qd, r, rd, rdd = args = _symbols()
+    q, qd, r, rd, rdd = args = _symbols(spec.arm.n)
     s = sliding_variable(q, qd, r, rd, spec.controller.lambda_)
     K = ca.DM(np.asarray(U, dtype=float))
     u = -K * ca.tanh(spec.controller.tanh_slope * s)
@@ -110,16 +160,25 @@ def componentwise_law(spec: Spec, U) -> ControlLaw:
 
 def vector_law(spec: Spec, U0: float) -> ControlLaw:
     """The smoothed unit-vector law u = -U0 s / (‖s‖ + 1/slope)."""
-    q, qd, r, rd, rdd = args = _symbols()
+    n = spec.arm.n
+    q, qd, r, rd, rdd = args = _symbols(n)
     s = sliding_variable(q, qd, r, rd, spec.controller.lambda_)
     u = -U0 * s / (ca.norm_2(s) + 1.0 / spec.controller.tanh_slope)
-    return ControlLaw("vector", LAWS["vector"], _function("vector", args, u, ca.SX(ca.DM([U0, U0])), s),
+    return ControlLaw("vector", LAWS["vector"], _function("vector", args, u, ca.SX(ca.DM([U0] * n)), s),
                       {"U0": float(U0), "epsilon": 1.0 / spec.controller.tanh_slope})
 
 
-def _box_vertices(spec: Spec) -> list[np.ndarray]:
-    M, c = spec.arm.masses, spec.uncertainty.mass
-    return [np.array([M[0] * (1 + a * c[0]), M[1] * (1 + b * c[1])]) for a, b in itertools.product((-1, 1), (-1, 1))]
+def box_radii(spec: Spec) -> np.ndarray:
+    """Δθ = (Δπ, Δφ) of the spec's box in the layout (π, φ) of :class:`ChainModel` (0 for exact parameters).
+
+    The radii of :func:`verify.chain.inertia_basis` / :func:`verify.chain.friction_basis` (rounded up).
+    """
+    n = spec.arm.n
+    out = dict.fromkeys((*parameter_names(n), *(f"b{i + 1}" for i in range(n)), *(f"fc{i + 1}" for i in range(n))),
+                        0.0)
+    for basis in (inertia_basis(spec.arm, spec.uncertainty), friction_basis(spec.arm, spec.uncertainty)):
+        out.update(zip(basis.names, map(float, basis.pi_radius), strict=True))
+    return np.array(list(out.values()))
 
 
 def _max_over_time(fun, tf: float, values: np.ndarray, tt: np.ndarray) -> float:
@@ -131,32 +190,68 @@ def _max_over_time(fun, tf: float, values: np.ndarray, tt: np.ndarray) -> float:
     return max(float(values[k]), -float(res.fun))
 
 
-def baseline_gains(spec: Spec, model: ArmModel, ref: Reference) -> dict[str, Any]:
-    """U = (U1, U2) of the relay law and U0 of the unit-vector law for ``ref`` (see the module docstring)."""
+def _affine_parts(spec: Spec, model: ChainModel, ref: Reference) -> tuple[ca.Function, np.ndarray]:
+    """(t -> (τ_o (n), D (n×p)) with D_ik = Δθ_k ∂τ_ref,i/∂θ_k over the p uncertain parameters, Δθ of those)."""
+    n = model.n
+    torque = reference_torque(ref, model)
+    t, theta = ca.SX.sym("t"), ca.SX.sym("theta", model.pi_o.size + 2 * n)
+    tau = torque(t, theta[:model.pi_o.size], theta[model.pi_o.size:])
+    radii = box_radii(spec)
+    active = np.flatnonzero(radii > 0)
+    theta_o = ca.DM(np.concatenate([model.pi_o, model.phi_o]))
+    # τ_ref is affine in θ: its Jacobian does not depend on θ, and τ at θ_o plus it is τ everywhere
+    J = ca.substitute(ca.jacobian(tau, theta), theta, theta_o)
+    D = ca.mtimes(J[:, active.tolist()], ca.diag(ca.DM(radii[active]))) if active.size else ca.SX.zeros(n, 0)
+    parts = ca.Function("affine", [t], [ca.substitute(tau, theta, theta_o), D])
+    return parts, radii[active]
+
+
+def baseline_gains(spec: Spec, model: Any, ref: Reference) -> dict[str, Any]:
+    """U = (U_1..U_n) of the relay law and U0 of the unit-vector law for ``ref`` (see the module docstring)."""
+    model = chain_model(spec, model)
+    n = model.n
     eta = np.asarray(spec.controller.eta, dtype=float)
-    torque = ref.torque(model)
+    dbar = np.asarray(spec.uncertainty.disturbance, dtype=float)
+    parts, radii = _affine_parts(spec, model, ref)
+    p = radii.size
     tt = np.linspace(0.0, ref.tf, _GRID)
-    mapped = torque.map(tt.size)
-    sup = np.zeros(3)  # max |τ1|, max |τ2|, max ‖τ‖ over time and the box vertices
-    for m in _box_vertices(spec):
-        tau = np.asarray(mapped(tt[None, :], m)).T
-        objectives = (np.abs(tau[:, 0]), np.abs(tau[:, 1]), np.linalg.norm(tau, axis=1))
-        pointwise = (lambda t, m=m: abs(float(torque(t, m)[0])),
-                     lambda t, m=m: abs(float(torque(t, m)[1])),
-                     lambda t, m=m: float(np.linalg.norm(np.asarray(torque(t, m)))))
-        for j in range(3):
-            sup[j] = max(sup[j], _max_over_time(pointwise[j], ref.tf, objectives[j], tt))
+    tau_o, D = (np.asarray(v) for v in parts.map(tt.size)(tt[None, :]))
+    tau_o = tau_o.T                                   # (T, n)
+    D = D.reshape(n, tt.size, p).transpose(1, 0, 2) if p else np.zeros((tt.size, n, 0))
+
+    def at(t: float) -> tuple[np.ndarray, np.ndarray]:
+        a, b = parts(t)
+        return np.asarray(a).ravel(), np.asarray(b).reshape(n, p)
+
+    box_abs = np.abs(tau_o) + np.abs(D).sum(axis=2)  # (T, n): max over the box of |τ_ref,i| at each t
+    sup = [_max_over_time(lambda t, i=i: float((np.abs(at(t)[0]) + np.abs(at(t)[1]).sum(1))[i]), ref.tf,
+                          box_abs[:, i], tt) for i in range(n)]
+    if p <= MAX_VERTEX_PARAMETERS:
+        vertices = np.array(list(itertools.product((-1.0, 1.0), repeat=p)))  # (V, p)
+        grid_max = np.array([np.linalg.norm(tau_o + D @ v, axis=1).max() for v in vertices])
+        best = np.argsort(-grid_max)[:_REFINE]
+        norm_sup = max(_max_over_time(lambda t, v=vertices[k]: float(np.linalg.norm(at(t)[0] + at(t)[1] @ v)),
+                                      ref.tf, np.linalg.norm(tau_o + D @ vertices[k], axis=1), tt) for k in best)
+        norm_method = f"maximum over the {vertices.shape[0]} vertices of the box"
+    else:
+        norm_sup = _max_over_time(lambda t: float(np.linalg.norm(np.abs(at(t)[0]) + np.abs(at(t)[1]).sum(1))),
+                                  ref.tf, np.linalg.norm(box_abs, axis=1), tt)
+        norm_method = (f"upper bound ||(max_box |tau_i|)_i||_2 ({p} uncertain parameters > "
+                       f"{MAX_VERTEX_PARAMETERS}: 2^{p} vertices not enumerated)")
     sim = spec.simulation
-    U = sim.componentwise_gain if sim.componentwise_gain is not None else tuple(sup[:2] + eta)
-    U0 = sim.vector_gain if sim.vector_gain is not None else float(sup[2] + np.linalg.norm(eta))
+    U = sim.componentwise_gain if sim.componentwise_gain is not None else tuple(np.asarray(sup) + dbar + eta)
+    U0 = sim.vector_gain if sim.vector_gain is not None else float(norm_sup + np.linalg.norm(dbar)
+                                                                   + np.linalg.norm(eta))
     return {"componentwise": tuple(float(v) for v in U), "vector": float(U0),
             "source": {"componentwise": "spec" if sim.componentwise_gain is not None else "existence condition",
                        "vector": "spec" if sim.vector_gain is not None else "existence condition"},
-            "equivalent_control_max": {"abs_tau1": float(sup[0]), "abs_tau2": float(sup[1]),
-                                       "norm_tau": float(sup[2])}}
+            "equivalent_control_max": {**{f"abs_tau{i + 1}": float(v) for i, v in enumerate(sup)},
+                                       "norm_tau": float(norm_sup), "norm_method": norm_method,
+                                       "uncertain_parameters": int(p)},
+            "disturbance_bound": [float(v) for v in dbar]}
 
 
-def control_law(name: str, spec: Spec, model: ArmModel, ref: Reference, gains: GainLaw | None,
+def control_law(name: str, spec: Spec, model: Any, ref: Reference, gains: GainLaw | None,
                 baseline: dict[str, Any] | None = None) -> ControlLaw:
     """The controller ``name`` for reference ``ref``; ``gains`` is needed for ``proposed`` only."""
     if name == "proposed":

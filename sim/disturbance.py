@@ -1,6 +1,6 @@
 """Torque disturbance d(t) and measurement noise of a run (``[simulation]`` of the spec).
 
-Disturbance, added to the control torque in the plant M(q) q̈ + N(q, q̇) = u + d(t), per joint i with peak a_i:
+Disturbance, added to the control torque in the plant M q̈ + N + g + F = u + d(t), per joint i with peak a_i:
 
 ``constant``  d_i = a_i;  ``step``  d_i = a_i for t ≥ t_s, else 0;  ``sine``  d_i = a_i sin(2π f t);
 ``random``    band-limited random: d_i = (a_i / K) Σ_k sin(2π f_k t + φ_ik), f_k = k f / K, k = 1..K (K = 8),
@@ -36,12 +36,12 @@ TONES = 8
 class Disturbance:
     """The disturbance named by a spec's ``[simulation]``: its kind and the settings that are not parameters.
 
-    The amplitude a (2,) and the phases φ (2, K) are parameters of the expression, defaulting to the spec's
+    The amplitude a (n,) and the phases φ (n, K) are parameters of the expression, defaulting to the spec's
     amplitude and the phases of its seed.
     """
 
     kind: str
-    amplitude: tuple[float, float]
+    amplitude: tuple[float, ...]
     frequency: float
     start: float
     seed: int
@@ -52,6 +52,11 @@ class Disturbance:
                    sim.disturbance_start, sim.disturbance_seed)
 
     @property
+    def n(self) -> int:
+        """Joints."""
+        return len(self.amplitude)
+
+    @property
     def active(self) -> bool:
         return self.kind != "none"
 
@@ -60,27 +65,28 @@ class Disturbance:
         """Length of the parameter vector (a, φ) the expression takes: 0 when there is no disturbance."""
         if not self.active:
             return 0
-        return 2 + (2 * TONES if self.kind == "random" else 0)
+        return self.n * (1 + (TONES if self.kind == "random" else 0))
 
     def phases(self, seed: int | None = None) -> np.ndarray:
-        """φ (2, K) uniform on [0, 2π) from ``seed`` (default: the spec's); empty unless ``random``."""
+        """φ (n, K) uniform on [0, 2π) from ``seed`` (default: the spec's); empty unless ``random``."""
         if self.kind != "random":
-            return np.zeros((2, 0))
+            return np.zeros((self.n, 0))
         rng = np.random.default_rng(self.seed if seed is None else int(seed))
-        return rng.uniform(0.0, 2.0 * np.pi, size=(2, TONES))
+        return rng.uniform(0.0, 2.0 * np.pi, size=(self.n, TONES))
 
     def params(self, amplitude=None, seed: int | None = None) -> np.ndarray:
         """The parameter vector (a, φ flattened row-major) for the expression."""
         if not self.active:
             return np.zeros(0)
-        a = np.asarray(self.amplitude if amplitude is None else amplitude, dtype=float).reshape(2)
+        a = np.asarray(self.amplitude if amplitude is None else amplitude, dtype=float).reshape(self.n)
         return np.concatenate([a, self.phases(seed).ravel()])
 
     def expression(self, t, p):
-        """d(t) as a CasADi 2-vector; ``p`` is the (symbolic) parameter vector of :meth:`params`."""
+        """d(t) as a CasADi n-vector; ``p`` is the (symbolic) parameter vector of :meth:`params`."""
+        n = self.n
         if not self.active:
-            return ca.DM.zeros(2)
-        a = p[:2]
+            return ca.DM.zeros(n)
+        a = p[:n]
         if self.kind == "constant":
             return a
         if self.kind == "step":
@@ -90,26 +96,28 @@ class Disturbance:
             return a * ca.sin(w * t)
         # random: the multisine; row i of φ holds joint i's phases
         k = ca.DM(np.arange(1, TONES + 1) / TONES)
-        rows = [ca.sum1(ca.sin(w * k * t + p[2 + i * TONES:2 + (i + 1) * TONES])) for i in range(2)]
+        rows = [ca.sum1(ca.sin(w * k * t + p[n + i * TONES:n + (i + 1) * TONES])) for i in range(n)]
         return a * ca.vertcat(*rows) / TONES
 
     def evaluate(self, t: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """d on the times ``t`` (n,) as (n, 2), from the same expression as the integrator's."""
+        """d on the times ``t`` (N,) as (N, n), from the same expression as the integrator's."""
         t = np.asarray(t, dtype=float)
         if not self.active:
-            return np.zeros((t.size, 2))
+            return np.zeros((t.size, self.n))
         ts, ps = ca.SX.sym("t"), ca.SX.sym("p", self.n_params)
         f = ca.Function("d", [ts, ps], [self.expression(ts, ps)])
         return np.asarray(f.map(t.size)(t[None, :], np.asarray(p, dtype=float))).T
 
 
 def noise_samples(sim: Simulation, n: int, seed: int | None = None, level: float = 1.0) -> np.ndarray:
-    """Noise (n, 4) on q1, q2, q̇1, q̇2 at the n output grid points: ``level`` × the spec's standard deviations."""
+    """Noise (N, 2n) on q_1..q_n, q̇_1..q̇_n at the N = ``n`` output grid points: ``level`` × the spec's standard
+    deviations."""
     std = level * np.concatenate([sim.noise_q, sim.noise_qdot])
     rng = np.random.default_rng(sim.noise_seed if seed is None else int(seed))
-    return rng.standard_normal((n, 4)) * std[None, :]
+    return rng.standard_normal((n, std.size)) * std[None, :]
 
 
-def noise_interpolant(tgrid: np.ndarray) -> ca.Function:
-    """(t, values (4 n,)) -> the linear interpolation (4,) of samples ``values`` (row-major (n, 4)) at t."""
-    return ca.interpolant("noise", "linear", [np.asarray(tgrid, dtype=float)], 4)
+def noise_interpolant(tgrid: np.ndarray, width: int = 4) -> ca.Function:
+    """(t, values (width N,)) -> the linear interpolation (width,) of samples ``values`` (row-major (N, width))
+    at t; width = 2n."""
+    return ca.interpolant("noise", "linear", [np.asarray(tgrid, dtype=float)], width)

@@ -11,9 +11,12 @@ of ∫‖u‖² dt above ``simulation.chattering_cutoff`` (discrete Fourier tran
 the shares of all frequencies sum to 1). The reachability margin of a run is the largest s_i ṡ_i + η_i |s_i| over
 the grid points outside the boundary layer (-inf if there are none): > 0 is a violation.
 
-The torque floor of a reference is INU of the exact inverse dynamics M(r) r̈ + N(r, ṙ) with nominal masses
-(adaptive composite Gauss-Legendre): what a perfect tracker would spend, the yardstick for every controller's
-INU.
+The torque floor of a reference is INU of the exact inverse dynamics M(r) r̈ + N(r, ṙ) + g(r) + F(ṙ) with the
+nominal parameters (:func:`sim.controllers.reference_torque`, adaptive composite Gauss-Legendre): what a perfect
+tracker would spend, the yardstick for every controller's INU.
+
+A run lies in the certified box (:func:`in_certified_box`) when its parameter point does (:mod:`sim.cases`) and
+every sample of its relative angles q2..qn lies in the certified ranges (up to whole turns).
 """
 
 from __future__ import annotations
@@ -22,16 +25,19 @@ import math
 from typing import Any
 
 import numpy as np
+from scipy.optimize import brentq
 
-from verify.model import ArmModel
 from verify.spec import Spec
 
+from .cases import Point, mass_tag, offsets_in_box, point_from_masses, points
 from .closedloop import RunResult
+from .controllers import chain_model, reference_torque
 from .errors import SimError
 from .trajectories import Reference
 
 __all__ = ["INU_READINGS", "reach_times", "reachability", "peak_torque", "torque_floor", "in_certified_box",
-           "masses_in_box", "q2_in_box", "box_label", "mass_tag", "run_name", "run_metrics", "KEEP_VIOLATIONS",
+           "masses_in_box", "q2_in_box", "q_in_box", "parameters_in_box", "box_label", "case_point", "mass_tag",
+           "run_name", "run_metrics", "KEEP_VIOLATIONS",
            "total_variation", "high_frequency_share", "reachability_margin"]
 
 KEEP_VIOLATIONS = 10
@@ -121,7 +127,7 @@ def peak_torque(u: np.ndarray) -> list[float]:
 
 
 #: Readings of "the integral norm of the control action" (INU), each a metric of every run and of the torque floor:
-#: name -> (formula, integrand of u (2, n) -> (n,), map from the integral to the reading). ``INU`` is the paper's
+#: name -> (formula, integrand of u (n, N) -> (N,), map from the integral to the reading). ``INU`` is the paper's
 #: definition read literally; ``INU_L2`` the signal 2-norm, one reading under which the paper's printed Table III
 #: values are not below the floor of this plant (reports/claims.py tests which readings are consistent).
 INU_READINGS = {
@@ -130,25 +136,44 @@ INU_READINGS = {
 }
 
 
-def torque_floor(spec: Spec, model: ArmModel, ref: Reference, *, reading: str = "INU",
+def _reversals(ref: Reference, model, tf: float) -> np.ndarray:
+    """Times in (0, tf) where some ṙ_i with Coulomb friction changes sign (the inverse dynamics jumps there)."""
+    joints = [i for i, f in enumerate(model.phi_o[model.n:]) if f != 0]
+    if not joints:
+        return np.zeros(0)
+    tt = np.linspace(0.0, tf, 20001)
+    rd = ref.evaluate(tt)["rdot"]
+    out = []
+    for i in joints:
+        f = lambda t, i=i: float(ref.evaluate([t])["rdot"][0, i])  # noqa: E731
+        for k in np.flatnonzero(np.sign(rd[:-1, i]) * np.sign(rd[1:, i]) < 0):
+            out.append(brentq(f, tt[k], tt[k + 1], xtol=1e-14))
+    return np.unique(out)
+
+
+def torque_floor(spec: Spec, model: Any, ref: Reference, *, reading: str = "INU",
                  rel_tol: float = 1e-12) -> float:
-    """The ``reading`` of INU (:data:`INU_READINGS`, default ∫‖·‖₂ dt) of M(r) r̈ + N(r, ṙ) with nominal masses.
+    """The ``reading`` of INU (:data:`INU_READINGS`, default ∫‖·‖₂ dt) of M(r) r̈ + N(r, ṙ) + g(r) + F(ṙ) at the
+    nominal parameters.
 
     Composite 10-point Gauss-Legendre on 2^k equal panels, k raised until two successive estimates agree to
     ``rel_tol`` (the integrand is a smooth function of t given in closed form, so this converges fast; an
-    ODE quadrature at the loop's tolerances would carry its ~1e-7 relative error into the yardstick).
+    ODE quadrature at the loop's tolerances would carry its ~1e-7 relative error into the yardstick). Coulomb
+    friction makes the integrand jump where a joint's ṙ_i changes sign: those times are panel edges too.
     """
     _, integrand, finish = INU_READINGS[reading]
-    tau = ref.torque(model)
-    masses = np.asarray(model.masses, dtype=float)
+    model = chain_model(spec, model)
+    tau = reference_torque(ref, model)
+    pi, phi = model.pi_o, model.phi_o
     nodes, weights = np.polynomial.legendre.leggauss(10)
+    breaks = _reversals(ref, model, ref.tf)
 
     def estimate(panels: int) -> float:
-        edges = np.linspace(0.0, ref.tf, panels + 1)
+        edges = np.union1d(np.linspace(0.0, ref.tf, panels + 1), breaks)
         half = 0.5 * np.diff(edges)
         t = ((edges[:-1] + half)[:, None] + half[:, None] * nodes[None, :]).ravel()
-        values = integrand(np.asarray(tau.map(t.size)(t[None, :], masses)))
-        return float(np.sum(values.reshape(panels, -1) * weights[None, :] * half[:, None]))
+        values = integrand(np.asarray(tau.map(t.size)(t[None, :], pi, phi)))
+        return float(np.sum(values.reshape(half.size, -1) * weights[None, :] * half[:, None]))
 
     previous = estimate(64)
     for k in range(7, 17):
@@ -162,42 +187,85 @@ def torque_floor(spec: Spec, model: ArmModel, ref: Reference, *, reading: str = 
                    f"(last two estimates {previous!r}, {value!r})")
 
 
-def masses_in_box(spec: Spec, mass_scale: float) -> bool:
-    """True when the true masses M̃_i (1 + s) lie in the certified box |δm_i| ≤ c_i M̃_i."""
-    return all(abs(mass_scale) <= c for c in spec.uncertainty.mass)
+def case_point(spec: Spec, case: Point | float) -> Point:
+    """``case`` as a :class:`~sim.cases.Point`; a number is the paper's mass scale s (every mass ×(1 + s))."""
+    if isinstance(case, Point):
+        return case
+    s = float(case)
+    for pt in points(spec):
+        if pt.mass_scale == s:
+            return pt
+    return point_from_masses(spec, np.asarray(spec.arm.masses) * (1.0 + s), mass_tag(s), s)
+
+
+def masses_in_box(spec: Spec, case: Point | float) -> bool:
+    """True when the true masses lie in the certified box |δm_i| ≤ c_i M̃_i (``case``: a point or the paper's s)."""
+    if not isinstance(case, Point):
+        return all(abs(float(case)) <= c for c in spec.uncertainty.mass)
+    n = spec.arm.n
+    return bool(np.all(np.abs(case.offsets[:n]) <= np.asarray(spec.uncertainty.mass)))
+
+
+def parameters_in_box(spec: Spec, case: Point | float) -> bool:
+    """True when every parameter of the point (masses, inertias, payload, friction) lies in the certified box."""
+    if not isinstance(case, Point):
+        return masses_in_box(spec, case)
+    return offsets_in_box(spec, case.offsets)
+
+
+def _angle_in_range(lo: float, hi: float, q: np.ndarray) -> bool:
+    """Every angle of ``q`` in [lo, hi] up to whole turns (the bounds depend on it through sin and cos only)."""
+    q = np.asarray(q, dtype=float)
+    wrapped = lo + np.mod(q - lo, 2 * np.pi)  # in [lo, lo + 2π)
+    return bool(np.all(((q >= lo) & (q <= hi)) | (wrapped <= hi)))
 
 
 def q2_in_box(spec: Spec, q2: np.ndarray) -> bool:
     """True when every elbow angle of the run lies in the certified range (up to whole turns: the bounds
     depend on q2 through sin q2 and cos q2 only)."""
     lo, hi = spec.uncertainty.q2
-    q2 = np.asarray(q2, dtype=float)
-    wrapped = lo + np.mod(q2 - lo, 2 * np.pi)  # in [lo, lo + 2π)
-    return bool(np.all(((q2 >= lo) & (q2 <= hi)) | (wrapped <= hi)))
+    return _angle_in_range(lo, hi, q2)
 
 
-def in_certified_box(spec: Spec, mass_scale: float, q2: np.ndarray | None = None) -> bool:
-    """True when the run stays in what the certificate covers: the masses (:func:`masses_in_box`) and, given
-    the run's elbow angles ``q2``, the q2 range (:func:`q2_in_box`) at every sample."""
-    return masses_in_box(spec, mass_scale) and (q2 is None or q2_in_box(spec, q2))
+def q_in_box(spec: Spec, q: np.ndarray) -> list[bool]:
+    """Per relative angle q2..qn (columns 1..n-1 of ``q`` (N, n)): every sample in its certified range."""
+    q = np.asarray(q, dtype=float)
+    return [_angle_in_range(lo, hi, q[:, k + 1]) for k, (lo, hi) in enumerate(spec.uncertainty.q)]
+
+
+def in_certified_box(spec: Spec, case: Point | float, q: np.ndarray | None = None) -> bool:
+    """True when the run stays in what the certificate covers: its parameters (:func:`parameters_in_box`) and, given
+    the run's joint angles ``q`` (N, n) (or, as before, the elbow angles q2 (N,)), every q2..qn sample in its
+    certified range."""
+    if not parameters_in_box(spec, case):
+        return False
+    if q is None:
+        return True
+    q = np.asarray(q, dtype=float)
+    return q2_in_box(spec, q) if q.ndim == 1 else all(q_in_box(spec, q))
 
 
 def box_label(entry: dict[str, Any]) -> str:
-    """"yes", or "no" with what left the certified box ("masses", "q2" or both), for a metrics entry."""
+    """"yes", or "no" with what left the certified box ("masses", "parameters", "q2".."qn"), for a metrics entry."""
     if entry["in_certified_box"]:
         return "yes"
-    out = [name for name, key in (("masses", "masses_in_box"), ("q2", "q2_in_box")) if entry.get(key) is False]
+    out = []
+    if entry.get("masses_in_box") is False:
+        out.append("masses")
+    elif entry.get("parameters_in_box") is False:
+        out.append("parameters")
+    qs = entry.get("q_in_box")
+    if qs is not None:
+        out += [f"q{k + 2}" for k, ok in enumerate(qs) if not ok]
+    elif entry.get("q2_in_box") is False:
+        out.append("q2")
     return f"no ({', '.join(out)})" if out else "no"
 
 
-def mass_tag(mass_scale: float) -> str:
-    """'p0', 'p27', 'm27', 'p12d5' for s = 0, 0.27, -0.27, 0.125."""
-    pct = f"{abs(mass_scale) * 100:.6f}".rstrip("0").rstrip(".")
-    return ("m" if mass_scale < 0 else "p") + pct.replace(".", "d")
-
-
-def run_name(controller: str, trajectory: str, mass_scale: float) -> str:
-    return f"{controller}-{trajectory}-{mass_tag(mass_scale)}"
+def run_name(controller: str, trajectory: str, case: Point | float | str) -> str:
+    """``controller-trajectory-case`` (the case's name; a number is the paper's mass scale, tagged p27 etc.)."""
+    tag = case.name if isinstance(case, Point) else case if isinstance(case, str) else mass_tag(case)
+    return f"{controller}-{trajectory}-{tag}"
 
 
 def _finite(value: float) -> float | None:
@@ -205,21 +273,33 @@ def _finite(value: float) -> float | None:
     return value if np.isfinite(value) else None
 
 
-def run_metrics(spec: Spec, result: RunResult, mass_scale: float) -> dict[str, Any]:
-    """The metrics.json entry of one run (layout in CONTRACTS.md, plus the grouped violation intervals)."""
+def run_metrics(spec: Spec, result: RunResult, case: Point | float | None = None) -> dict[str, Any]:
+    """The metrics.json entry of one run (layout in CONTRACTS.md, plus the grouped violation intervals).
+
+    ``case`` is the run's parameter point (default: the result's), or the paper's mass scale s; per-joint lists
+    have length n.
+    """
+    pt = case_point(spec, result.point if case is None else case)
     a = result.arrays
     ctl = spec.controller
     reach = reachability(a["t"], a["s"], a["sdot"], ctl.eta, ctl.delta)
-    return {
-        "name": run_name(result.controller, result.trajectory, mass_scale),
+    q_ok = q_in_box(spec, a["q"])
+    entry = {
+        "name": run_name(result.controller, result.trajectory, pt),
         "controller": result.controller,
         "trajectory": result.trajectory,
-        "mass_scale": float(mass_scale),
+        **pt.document(),
+    }
+    if pt.mass_scale is not None:
+        entry["mass_scale"] = float(pt.mass_scale)
+    entry.update({
         "masses": [float(v) for v in result.masses],
-        # the certificate covers the run only while both the masses and the elbow angle stay in its box
-        "in_certified_box": in_certified_box(spec, mass_scale, a["q"][:, 1]),
-        "masses_in_box": masses_in_box(spec, mass_scale),
-        "q2_in_box": q2_in_box(spec, a["q"][:, 1]),
+        # the certificate covers the run only while its parameters and every relative angle stay in its box
+        "in_certified_box": parameters_in_box(spec, pt) and all(q_ok),
+        "masses_in_box": masses_in_box(spec, pt),
+        "parameters_in_box": parameters_in_box(spec, pt),
+        "q2_in_box": q_ok[0],
+        "q_in_box": q_ok,
         "INE": result.INE,
         "INU": result.INU,
         "INU_L2": result.INU_L2,
@@ -233,4 +313,5 @@ def run_metrics(spec: Spec, result: RunResult, mass_scale: float) -> dict[str, A
         "violations": reach["violations"],
         "violation_intervals": reach["intervals"],
         "integrator": result.stats,
-    }
+    })
+    return entry

@@ -1,4 +1,4 @@
-"""Every controller × trajectory × mass case of a spec, and the batch mode for many mass samples.
+"""Every controller × trajectory × parameter case of a spec, and the batch mode for many parameter samples.
 
 Library side of ``python -m sim``: :func:`prepare` checks that the certificate is the spec's design (a file
 is accepted only after :func:`verify.trust.checked_certificate`; one computed in-process needs no re-check) and
@@ -20,11 +20,12 @@ from typing import Any
 import numpy as np
 
 from verify.certificate import write_atomic
+from verify.chain import ChainModel
 from verify.gains import GainError, GainLaw, gain_formulation, gain_law
-from verify.model import ArmModel
 from verify.spec import Spec, spec_sha256
 from verify.trust import CertificateRefused, same_design
 
+from .cases import Point, points
 from .closedloop import ClosedLoop, RunResult
 from .controllers import baseline_gains, control_law
 from .errors import SimError
@@ -41,7 +42,7 @@ class Setup:
     """What every run of a spec shares."""
 
     spec: Spec
-    model: ArmModel
+    model: ChainModel
     references: dict[str, Reference]
     gains: GainLaw | None
     baselines: dict[str, dict[str, Any]]
@@ -49,11 +50,16 @@ class Setup:
     certificate_verdict: str | None = None
     controllers: tuple[str, ...] = ()
     skipped: dict[str, str] = field(default_factory=dict)
+    points: list[Point] = field(default_factory=list)
+
+    def __post_init__(self):
+        if not self.points:
+            self.points = points(self.spec)
 
     @property
     def n_runs(self) -> int:
-        """Runs of :func:`run_sweep`: trajectories × controllers that run × mass cases."""
-        return len(self.references) * len(self.controllers) * len(self.spec.simulation.mass_scale)
+        """Runs of :func:`run_sweep`: trajectories × controllers that run × parameter cases."""
+        return len(self.references) * len(self.controllers) * len(self.points)
 
 
 def references(spec: Spec) -> dict[str, Reference]:
@@ -61,15 +67,17 @@ def references(spec: Spec) -> dict[str, Reference]:
     return {t.name: reference(t, spec.arm) for t in spec.trajectory}
 
 
-def prepare(spec: Spec, certificate: dict[str, Any] | None,
+def prepare(spec: Spec, certificate: dict[str, Any] | str | None,
             refs: dict[str, Reference] | None = None) -> Setup:
     """Validate references (unless ``refs`` from :func:`references` is given) and certificate; build the gain law
     (if ``proposed`` runs) and baseline gains.
 
     ``proposed`` uses the gains of the formulation that decided the verdict unless the spec names one; when the
     design is not certified and none is named it is not run (``Setup.skipped`` says why) and the baselines run.
+    ``certificate`` may be a string: the reason there is none (e.g. the bounds could not be proved); then too
+    ``proposed`` is skipped with that reason.
     """
-    model = ArmModel(spec.arm)
+    model = ChainModel(spec.arm)
     refs = references(spec) if refs is None else refs
     gains = None
     controllers = list(spec.simulation.controllers)
@@ -77,19 +85,23 @@ def prepare(spec: Spec, certificate: dict[str, Any] | None,
     if "proposed" in controllers:
         if certificate is None:
             raise SimError("controller 'proposed' needs a certificate")
-        try:
-            same_design(spec, certificate)
-        except CertificateRefused as exc:
-            raise SimError(str(exc)) from None
-        if gain_formulation(spec, certificate) is None:
+        if isinstance(certificate, str):  # why no certificate could be computed (python -m sim says it)
             controllers.remove("proposed")
-            skipped["proposed"] = (f"not run: the design is {certificate.get('verdict')!r}, so no formulation has "
-                                   "certified gains (set controller.formulation to run one anyway)")
+            skipped["proposed"] = f"not run: {certificate}"
         else:
             try:
-                gains = gain_law(spec, certificate)
-            except GainError as exc:
-                raise SimError(f"certificate {exc}") from None
+                same_design(spec, certificate)
+            except CertificateRefused as exc:
+                raise SimError(str(exc)) from None
+            if gain_formulation(spec, certificate) is None:
+                controllers.remove("proposed")
+                skipped["proposed"] = (f"not run: the design is {certificate.get('verdict')!r}, so no formulation "
+                                       "has certified gains (set controller.formulation to run one anyway)")
+            else:
+                try:
+                    gains = gain_law(spec, certificate)
+                except GainError as exc:
+                    raise SimError(f"certificate {exc}") from None
     baselines = {}
     if {"componentwise", "vector"} & set(controllers):
         baselines = {name: baseline_gains(spec, model, ref) for name, ref in refs.items()}
@@ -110,7 +122,8 @@ class Sweep:
     def document(self) -> dict[str, Any]:
         """The metrics.json document."""
         st = self.setup
-        return {"spec_sha256": spec_sha256(st.spec), "certificate_sha256": st.certificate_sha256,
+        return {"spec_sha256": spec_sha256(st.spec), "n_joints": st.spec.arm.n,
+                "certificate_sha256": st.certificate_sha256,
                 "certificate_verdict": st.certificate_verdict,
                 "formulation": st.gains.formulation if st.gains is not None else None,
                 "skipped": st.skipped,
@@ -119,7 +132,7 @@ class Sweep:
 
 
 def run_sweep(setup: Setup, on_run: Callable[[str], None] | None = None) -> Sweep:
-    """Run every controller × trajectory × mass case; ``on_run(name)`` is called after each run."""
+    """Run every controller × trajectory × parameter case; ``on_run(name)`` is called after each run."""
     spec = setup.spec
     sweep = Sweep(setup)
     for tname, ref in setup.references.items():
@@ -128,9 +141,9 @@ def run_sweep(setup: Setup, on_run: Callable[[str], None] | None = None) -> Swee
         for cname in setup.controllers:
             law = control_law(cname, spec, setup.model, ref, setup.gains, setup.baselines.get(tname))
             loop = ClosedLoop(spec, setup.model, ref, law)
-            for scale in spec.simulation.mass_scale:
-                result = loop.simulate(np.asarray(spec.arm.masses) * (1.0 + scale))
-                entry = run_metrics(spec, result, scale)
+            for point in setup.points:
+                result = loop.simulate(point)
+                entry = run_metrics(spec, result, point)
                 entry["gains"] = law.gains
                 sweep.metrics.append(entry)
                 sweep.results.append(result)
@@ -140,7 +153,8 @@ def run_sweep(setup: Setup, on_run: Callable[[str], None] | None = None) -> Swee
 
 
 def simulate_batch(setup: Setup, controller: str, trajectory: str, masses, threads: int = 2) -> dict[str, Any]:
-    """INE, INU and final state of many true-mass samples ``masses`` (n, 2) in one mapped CasADi call."""
+    """INE, INU and final state of many samples in one mapped CasADi call: true masses (m, n) with the rest nominal,
+    or a list of :class:`~sim.cases.Point`."""
     if trajectory not in setup.references:
         raise SimError(f"trajectory = {trajectory!r}: not in the spec ({', '.join(setup.references)})")
     ref = setup.references[trajectory]

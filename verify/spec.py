@@ -28,6 +28,7 @@ __all__ = [
     "BoundSettings",
     "Trajectory",
     "Simulation",
+    "Case",
     "Spec",
     "DEFAULT_TOML",
     "default_spec",
@@ -297,13 +298,40 @@ class Trajectory:
                       default="positive")
 
 
+CASE_OFFSET = Range(-0.99, 10.0)  # relative offsets of a named case: a mass or inertia stays > 0
+FRICTION_OFFSET = Range(-1.0, 10.0)  # friction may drop to 0
+PER_JOINT_SIM = ("disturbance_amplitude", "noise_q", "noise_qdot", "initial_offset")
+
+
+@dataclass(frozen=True)
+class Case:
+    """A named parameter point of the closed-loop runs (TOML ``[[simulation.case]]``), relative to nominal.
+
+    Each entry is a relative offset: the true value is nominal·(1 + offset); an omitted one is 0 (nominal).
+    """
+
+    name: str = _doc(f"Name of the case, used in run names: letters, digits, '-' and '_', at most {MAX_NAME} "
+                     "characters.")
+    mass: tuple[float, ...] = _doc("δm_i/m_i per link.", CASE_OFFSET, default=())
+    inertia: tuple[float, ...] = _doc("δI_i/I_i per link.", CASE_OFFSET, default=())
+    payload: float = _doc("δm_p/m_p.", CASE_OFFSET, default=0.0)
+    friction: tuple[float, ...] = _doc("δb_i/b_i and δf_i/f_i per joint (both by the same factor).",
+                                       FRICTION_OFFSET, default=())
+
+
 @dataclass(frozen=True)
 class Simulation:
     """The closed-loop runs (paper Section IV)."""
 
     mass_scale: tuple[float, ...] = _doc(
-        f"True masses M_i·(1 + s) for each s listed (at most {MAX_MASS_CASES}): the paper's three cases.",
-        Range(-0.99, 10.0), default=(0.0, 0.27, -0.27)
+        f"True masses M_i·(1 + s) for each s listed (at most {MAX_MASS_CASES}): the paper's three cases. Used for "
+        "an arm of the paper's class (two point masses, masses the only uncertainty) when no [[simulation.case]] "
+        "is given.", Range(-0.99, 10.0), default=(0.0, 0.27, -0.27)
+    )
+    cases: tuple[Case, ...] = _doc(
+        f"Named parameter points (TOML [[simulation.case]], at most {MAX_MASS_CASES}); default: mass_scale for an "
+        "arm of the paper's class, else nominal, low (every uncertain parameter at the low end of its box) and "
+        "high (every one at the high end).", default=()
     )
     controllers: tuple[str, ...] = _doc("Controllers to run: proposed, componentwise, vector.",
                                         default=CONTROLLERS)
@@ -311,8 +339,14 @@ class Simulation:
     atol: float = _doc("CVODES absolute tolerance.", Range(1e-14, 1.0), default=1e-8)
     dt: float = _doc("Output grid step in s; at most t_f and at least t_f / 10^6 (samples per run).",
                Range(1e-6, 1e3, "s"), default=1e-3)
-    componentwise_gain: tuple[float, float] | None = _doc(
-        "U1, U2 of the relay baseline in N·m; default: sized by its existence condition.", GAIN, default=None
+    coulomb_smoothing: float = _doc(
+        "v_s: the plant's and the controller's Coulomb friction f_i·sign(q̇_i) is simulated as f_i·tanh(q̇_i/v_s) "
+        "in rad/s (a discontinuous right-hand side would stall the integrator).", Range(1e-6, 1.0, "rad/s"),
+        default=1e-2
+    )
+    componentwise_gain: tuple[float, ...] | None = _doc(
+        "U_i of the relay baseline in N·m, one per joint; default: sized by its existence condition.", GAIN,
+        default=None
     )
     vector_gain: float | None = _doc(
         "U0 of the unit-vector baseline in N·m; default: sized by its existence condition.", GAIN, default=None
@@ -322,32 +356,32 @@ class Simulation:
         "a multisine of 8 tones up to disturbance_frequency with seeded random phases; |d_i| ≤ amplitude_i).",
         default="none",
     )
-    disturbance_amplitude: tuple[float, float] = _doc(
-        "Peak |d_i| per joint in N·m; within uncertainty.disturbance for the certified claims.",
-        Range(0.0, 1e4, "N·m"), default=(0.0, 0.0),
+    disturbance_amplitude: tuple[float, ...] = _doc(
+        "Peak |d_i| per joint in N·m (one per joint, default 0); within uncertainty.disturbance for the certified "
+        "claims.", Range(0.0, 1e4, "N·m"), default=(),
     )
     disturbance_frequency: float = _doc("Sine frequency / random band edge in Hz.", Range(1e-3, 1e4, "Hz"),
                                         default=1.0)
     disturbance_start: float = _doc("Time of the step in s (step only).", Range(0.0, 1e4, "s"), default=0.0)
     disturbance_seed: int = _doc("Seed of the random disturbance's phases.", Range(0, 2**32 - 1, text="[0, 2^32 - 1]"),
                                  default=0)
-    noise_q: tuple[float, float] = _doc(
-        "Standard deviation of the measurement noise on q_i in rad (white Gaussian samples on the output "
-        "grid, linearly interpolated between them; the controller sees q + noise).", Range(0.0, 1.0, "rad"),
-        default=(0.0, 0.0)
+    noise_q: tuple[float, ...] = _doc(
+        "Standard deviation of the measurement noise on q_i in rad, one per joint, default 0 (white Gaussian "
+        "samples on the output grid, linearly interpolated between them; the controller sees q + noise).",
+        Range(0.0, 1.0, "rad"), default=()
     )
-    noise_qdot: tuple[float, float] = _doc(
+    noise_qdot: tuple[float, ...] = _doc(
         "Standard deviation of the measurement noise on q̇_i in rad/s (as noise_q).", Range(0.0, 100.0, "rad/s"),
-        default=(0.0, 0.0)
+        default=()
     )
     noise_seed: int = _doc("Seed of the measurement noise.", Range(0, 2**32 - 1, text="[0, 2^32 - 1]"), default=0)
     chattering_cutoff: float = _doc(
         "Chattering metric: share of ∫‖u‖² above this frequency in Hz, below the grid's Nyquist "
         "frequency 1/(2 dt).", Range(1e-3, 1e6, "Hz"), default=10.0
     )
-    initial_offset: tuple[float, float] = _doc(
-        "Campaigns draw q(0) = q_ref(0) + o with |o_i| ≤ initial_offset_i in rad (the sweep uses o = 0).",
-        Range(0.0, math.pi, "rad", text="[0, π]"), default=(0.0, 0.0),
+    initial_offset: tuple[float, ...] = _doc(
+        "Campaigns draw q(0) = q_ref(0) + o with |o_i| ≤ initial_offset_i in rad, one per joint, default 0 (the "
+        "sweep uses o = 0).", Range(0.0, math.pi, "rad", text="[0, π]"), default=(),
     )
 
 
@@ -375,6 +409,14 @@ class Spec:
         fill = {k: (0.0,) * n for k in ("inertia", "friction", "disturbance") if getattr(unc, k) == ()}
         if fill:
             object.__setattr__(self, "uncertainty", dataclasses.replace(unc, **fill))
+        # per-joint simulation settings and case offsets likewise (so the paper's design keeps its hash)
+        sim = self.simulation
+        # (all zeros of another length, e.g. a design built from the paper's by replacing the arm, is the default)
+        fill = {k: (0.0,) * n for k in PER_JOINT_SIM if len(getattr(sim, k)) != n and not any(getattr(sim, k))}
+        cases = tuple(dataclasses.replace(c, **{k: (0.0,) * n for k in ("mass", "inertia", "friction")
+                                                 if getattr(c, k) == ()}) for c in sim.cases)
+        if fill or cases != sim.cases:
+            object.__setattr__(self, "simulation", dataclasses.replace(sim, cases=cases, **fill))
 
     def replace_uncertainty(self, c1: float, c2: float) -> Spec:
         """The same design with mass uncertainty (c1, c2)."""
@@ -419,7 +461,7 @@ start = [1.3, 1.0]
 mass_scale = [0.0, 0.27, -0.27]   # true masses M_i·(1 + s): the paper's three cases
 """
 
-_TOML_KEY = {"lambda_": "lambda"}
+_TOML_KEY = {"lambda_": "lambda", "cases": "case"}
 
 
 def _fmt(value: Any) -> str:
@@ -540,6 +582,18 @@ def _build_arm(table: Any) -> Arm:
     return Arm(lengths=values["lengths"], masses=values["masses"], **extra)
 
 
+def _build_simulation(table: Any) -> Simulation:
+    """[simulation], with its [[simulation.case]] tables."""
+    if not isinstance(table, dict):
+        raise SpecError(f"simulation = {_fmt(table)}: expected a table")
+    items = table.get("case", [])
+    if not isinstance(items, list) or ("case" in table and not items):
+        raise SpecError(f"simulation.case = {_fmt(items)}: expected one or more [[simulation.case]] tables")
+    cases = tuple(_build(Case, f"simulation.case[{i}]", t) for i, t in enumerate(items))
+    sim = _build(Simulation, "simulation", {k: v for k, v in table.items() if k != "case"})
+    return dataclasses.replace(sim, cases=cases)
+
+
 def one_period(lo: float, hi: float) -> tuple[float, float]:
     """[lo, hi], or [lo, lo + 2π] when the range is wider than one period: the same set of angles (M, N and g are
     2π-periodic in each angle), and a range that branch and bound can split. The upper end is rounded up two ulps so
@@ -575,6 +629,17 @@ def _validate_counts(spec: Spec) -> None:
                  "controller.lambda": ctl.lambda_, "controller.eta": ctl.eta}
     for path, v in per_joint.items():
         _check(len(v) == n, path, list(v), f"expected {n} values, one per link")
+    sim = spec.simulation
+    for key in PER_JOINT_SIM:
+        _check(len(getattr(sim, key)) == n, f"simulation.{key}", list(getattr(sim, key)),
+               f"expected {n} values, one per joint")
+    if sim.componentwise_gain is not None:
+        _check(len(sim.componentwise_gain) == n, "simulation.componentwise_gain", list(sim.componentwise_gain),
+               f"expected {n} values, one per joint")
+    for i, c in enumerate(sim.cases):
+        for key in ("mass", "inertia", "friction"):
+            _check(len(getattr(c, key)) == n, f"simulation.case[{i}].{key}", list(getattr(c, key)),
+                   f"expected {n} values, one per link")
     _check(len(unc.q) == n - 1, "uncertainty.q", [list(r) for r in unc.q],
            f"expected {n - 1} ranges [lo, hi], of q2..q{n}")
 
@@ -591,6 +656,11 @@ def _validate_chain(spec: Spec) -> None:
                "(else M(q) is singular)")
 
 
+def _is_name(name: str) -> bool:
+    """A name usable in file names: 1 to MAX_NAME ASCII letters, digits, '-' and '_'."""
+    return 0 < len(name) <= MAX_NAME and name.replace("-", "").replace("_", "").isalnum() and name.isascii()
+
+
 def _validate(spec: Spec) -> None:
     """The checks that involve more than one number; each number's own range was checked by :func:`_build`."""
     _validate_counts(spec)
@@ -605,8 +675,7 @@ def _validate(spec: Spec) -> None:
     names = [t.name for t in spec.trajectory]
     for i, t in enumerate(spec.trajectory):
         p = f"trajectory[{i}]"
-        _check(0 < len(t.name) <= MAX_NAME and t.name.replace("-", "").replace("_", "").isalnum()
-               and t.name.isascii(), f"{p}.name", t.name,
+        _check(_is_name(t.name), f"{p}.name", t.name,
                f"use 1 to {MAX_NAME} ASCII letters, digits, '-' and '_'")
         _check(names.count(t.name) == 1, f"{p}.name", t.name, "names must be unique")
         _check(t.kind in ("circle", "figure8"), f"{p}.kind", t.kind, "must be circle or figure8")
@@ -621,6 +690,13 @@ def _validate(spec: Spec) -> None:
         _check(sim.dt <= t.tf, "simulation.dt", sim.dt, f"longer than {p}.tf = {t.tf:g}")
         _check(t.tf / sim.dt <= MAX_SAMPLES, "simulation.dt", sim.dt,
                f"{p}.tf / dt = {t.tf / sim.dt:.3g} output samples, more than {MAX_SAMPLES:.0e}")
+    _check(len(sim.cases) <= MAX_MASS_CASES, "simulation.case", len(sim.cases),
+           f"at most {MAX_MASS_CASES} [[simulation.case]] tables")
+    case_names = [c.name for c in sim.cases]
+    for i, c in enumerate(sim.cases):
+        _check(_is_name(c.name), f"simulation.case[{i}].name", c.name,
+               f"use 1 to {MAX_NAME} ASCII letters, digits, '-' and '_'")
+        _check(case_names.count(c.name) == 1, f"simulation.case[{i}].name", c.name, "names must be unique")
     _check(len(sim.mass_scale) <= MAX_MASS_CASES, "simulation.mass_scale", len(sim.mass_scale),
            f"at most {MAX_MASS_CASES} mass cases")
     for i, c in enumerate(sim.controllers):
@@ -683,7 +759,8 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
                 raise SpecError(f"trajectory = {_fmt(items)}: expected one or more [[trajectory]] tables")
             kwargs[key] = tuple(_build(Trajectory, f"trajectory[{i}]", t) for i, t in enumerate(items))
         else:
-            build = {"arm": _build_arm, "uncertainty": _build_uncertainty}.get(key)
+            build = {"arm": _build_arm, "uncertainty": _build_uncertainty,
+                     "simulation": _build_simulation}.get(key)
             kwargs[key] = build(data[key]) if build else _build(globals()[f.type], key, data[key])
     spec = Spec(**kwargs)
     _validate(spec)
@@ -714,6 +791,13 @@ def spec_to_dict(spec: Spec) -> dict[str, Any]:
     def conv(obj: Any) -> Any:
         if isinstance(obj, Arm | Uncertainty):
             return _compact(obj, conv)
+        if isinstance(obj, Simulation):  # settings added later are written only when set: designs keep their hash
+            out = {_TOML_KEY.get(f.name, f.name): conv(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+            for f in dataclasses.fields(obj):
+                if f.name in _LATER and getattr(obj, f.name) == (f.default if f.default is not dataclasses.MISSING
+                                                                 else f.default_factory()):
+                    out.pop(_TOML_KEY.get(f.name, f.name))
+            return out
         if dataclasses.is_dataclass(obj):
             return {_TOML_KEY.get(f.name, f.name): conv(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
         if isinstance(obj, tuple | list):
@@ -721,6 +805,9 @@ def spec_to_dict(spec: Spec) -> dict[str, Any]:
         return obj
 
     return conv(spec)
+
+
+_LATER = ("cases", "coulomb_smoothing")  # Simulation fields added after designs were hashed
 
 
 def _compact(obj: Arm | Uncertainty, conv: Any) -> dict[str, Any]:
