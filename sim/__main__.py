@@ -1,12 +1,13 @@
-"""python -m sim [SPEC] --out DIR [--cert CERT.json]: the simulation sweep of paper Section IV.
+"""python -m sim [SPEC] --out DIR [--cert CERT.json]: the closed-loop sweep (paper Section IV) for any arm.
 
-Runs every controller x reference x mass case of the spec in closed loop (CasADi CVODES), prints a Table III
+Runs every controller x reference x parameter case of the spec in closed loop (CasADi CVODES), prints a Table III
 analogue with its legend and writes DIR/metrics.json and one DIR/<run>.npz per run. With no --cert the
-certificate is computed first (as python -m verify.bounds does).
+certificate is computed first (as python -m verify.bounds does). When the design is not certified, the certificate
+is undecided or cannot be computed (bounds not proved within the budget), `proposed` is skipped with the reason
+printed and the baselines still run.
 
-Exit codes: 0 written; 1 a computation failed (the certificate is undecided, or the integrator failed: one line
-saying where and why, nothing written); 2 bad input (spec, certificate, reference, --out: one line on stderr,
-nothing written).
+Exit codes: 0 written; 1 the integrator failed (one line saying where and why, nothing written); 2 bad input (spec,
+certificate, reference, --out: one line on stderr, nothing written).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from verify.cli import OneLineParser, command_name, writable_dir
-from verify.spec import SpecError, load_spec, require_paper_class
+from verify.spec import SpecError, load_spec
 from verify.trust import CertificateRefused, checked_certificate
 
 from .errors import SimError
@@ -36,11 +37,17 @@ def _certificate(spec, path):
     if "proposed" not in spec.simulation.controllers:
         return None
     import verify
+    from verify.bounds import BoundsError
 
     certify = getattr(verify, "certify", None)
     if certify is None:
         raise SimError("no --cert given and verify.certify is not available: pass --cert CERT.json")
-    return certify(spec)
+    err = Console(stderr=True)
+    try:
+        with err.status("certificate (verify.certify) ...") as status:
+            return certify(spec, progress=lambda msg: status.update(f"certificate: {msg}"))
+    except BoundsError as exc:  # as python -m verify.bounds: no sound certificate, so no gains for `proposed`
+        return f"certificate undecided: {exc}"
 
 
 def _fmt(v, nd=4):
@@ -48,24 +55,26 @@ def _fmt(v, nd=4):
 
 
 def _table(sweep: Sweep) -> Table:
+    setup = getattr(sweep, "setup", None)
+    n = max((len(m["peak_torque"]) for m in sweep.metrics), default=setup.spec.arm.n if setup else 2)
     table = Table(title="Closed-loop runs (cf. paper Table III)")
-    for col in ("run", "in box", "INE", "INU", "peak |u1|", "peak |u2|", "reach t1", "reach t2", "violations"):
+    cols = ("run", "in box", "INE", "INU", *(f"peak |u{i + 1}|" for i in range(n)),
+            *(f"reach t{i + 1}" for i in range(n)), "violations")
+    for col in cols:
         table.add_column(col, justify="left" if col == "run" else "right")
     for m in sweep.metrics:
         box = "yes" if m["in_certified_box"] else f"[bold red]{box_label(m).upper()}[/]"
-        table.add_row(m["name"], box, _fmt(m["INE"]),
-                      _fmt(m["INU"]), _fmt(m["peak_torque"][0]), _fmt(m["peak_torque"][1]),
-                      _fmt(m["reach_time"][0]), _fmt(m["reach_time"][1]),
-                      str(m["reachability_violations"]))
+        table.add_row(m["name"], box, _fmt(m["INE"]), _fmt(m["INU"]), *map(_fmt, m["peak_torque"]),
+                      *map(_fmt, m["reach_time"]), str(m["reachability_violations"]))
     for ref in sweep.reference:
-        table.add_row(f"torque floor {ref['trajectory']}", "", "", _fmt(ref["INU"]), "", "", "", "", "")
+        table.add_row(f"torque floor {ref['trajectory']}", "", "", _fmt(ref["INU"]), *[""] * (2 * n + 1))
     return table
 
 
 LEGEND = ("in box: yes if the run lies in the certified box (NO: outside it, nothing is claimed for it); "
           "INE = ∫‖e‖₂dt; INU = ∫‖u‖₂dt; peak |u_i| in N·m; reach t_i: first time |s_i| ≤ δ in s (-: never); "
           "violations: output samples with |s_i| ≥ δ where s_i·ṡ_i ≤ -η_i|s_i| fails (a simulation grid, not a "
-          "proof); torque floor: INU of the nominal inverse dynamics along the reference.")
+          "proof); torque floor: INU of the nominal inverse dynamics (with gravity and friction) along the reference.")
 
 
 def _parser() -> OneLineParser:
@@ -82,18 +91,13 @@ def _parser() -> OneLineParser:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     err = Console(stderr=True)
-    from verify.bounds import BoundsError
-
     try:
-        spec = require_paper_class(load_spec(args.spec))
+        spec = load_spec(args.spec)
         refs = references(spec)  # refuse a bad reference before the certificate is computed
         setup = prepare(spec, _certificate(spec, args.cert), refs)
     except (SpecError, SimError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except BoundsError as exc:  # as python -m verify.bounds: no sound certificate to simulate with
-        print(f"error: certificate undecided: {exc}", file=sys.stderr)
-        return 1
     runs = setup.n_runs
     start = time.perf_counter()
     try:

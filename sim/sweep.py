@@ -64,6 +64,9 @@ class Setup:
 
 def references(spec: Spec) -> dict[str, Reference]:
     """Every reference of the spec by name, validated (workspace, elbow singularity): :class:`SimError` if not."""
+    if spec.arm.n != 2 and not hasattr(Reference, "n"):  # the n-joint references of sim.trajectories not yet here
+        raise SimError(f"arm.link = {spec.arm.n} links: sim.trajectories has only the two-link references "
+                       "(circle and figure8 by eq (2)) so far")
     return {t.name: reference(t, spec.arm) for t in spec.trajectory}
 
 
