@@ -57,3 +57,40 @@ def gains_certificate(spec, *, B=None, M_inv_upper=None, inverse_scale=1.0, form
                     "formulations": {f: entry if f == formulation else off for f in FORMULATIONS},
                     "law": "K = (tau I - B)^-1 |phi_hat|", "guarantee": "FIXTURE: sampled, not a proof"}
     return seal(doc)
+
+
+def chain_sampled_bounds(spec, samples: int = 400, seed: int = 0):
+    """(B, M_inv_upper) of any chain: inflated maxima of |ΔG Mo| and |M⁻¹| at random points of its box (q2..qn in
+    their ranges, π in its box); Mo at the same q. Sampled, not a proof."""
+    from verify.chain import ChainModel, inertia_basis
+
+    model = ChainModel(spec.arm)
+    basis = inertia_basis(spec.arm, spec.uncertainty)
+    radius = dict(zip(basis.names, basis.pi_radius, strict=True))
+    delta = np.array([radius.get(name, 0.0) for name in model.names])
+    rng = np.random.default_rng(seed)
+    n = spec.arm.n
+    B, Mi = np.zeros((n, n)), np.zeros((n, n))
+    for _ in range(samples):
+        q = np.r_[0.0, [rng.uniform(lo, hi) for lo, hi in spec.uncertainty.q]]
+        pi = model.pi_o + delta * rng.uniform(-1, 1, delta.size)
+        M, Mo = np.array(model.M(q, pi)), np.array(model.M(q, model.pi_o))
+        Minv = np.linalg.inv(M)
+        B = np.maximum(B, np.abs((Minv - np.linalg.inv(Mo)) @ Mo))
+        Mi = np.maximum(Mi, np.abs(Minv))
+    return 1.05 * B + 1e-3, 1.05 * Mi + 1e-3
+
+
+def chain_gains_certificate(spec, *, formulation="product"):
+    """A bare gains section (no ``spec``, so no design comparison) with :func:`chain_sampled_bounds`, for the
+    gain law and the closed loop of any chain in-process; not a certificate anything may claim from."""
+    B, M_inv_upper = chain_sampled_bounds(spec)
+    ctl = spec.controller
+    matrix = ctl.tau * np.eye(spec.arm.n) - B
+    inverse = np.linalg.inv(matrix)
+    assert np.all(inverse >= 0), "stand-in B must leave tau I - B a nonsingular M-matrix"
+    entry = {"matrix": matrix.tolist(), "inverse": inverse.tolist(), "feasible": True}
+    return {"verdict": "certified", "sha256": "0" * 64,
+            "gains": {"tau": ctl.tau, "slope": ctl.tanh_slope, "boundary_layer": ctl.delta,
+                      "decided_by": formulation, "M_inv_upper": M_inv_upper.tolist(),
+                      "formulations": {formulation: entry}, "guarantee": "FIXTURE: sampled, not a proof"}}

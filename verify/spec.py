@@ -696,7 +696,8 @@ def _validate(spec: Spec) -> None:
     for i, c in enumerate(sim.cases):
         _check(_is_name(c.name), f"simulation.case[{i}].name", c.name,
                f"use 1 to {MAX_NAME} ASCII letters, digits, '-' and '_'")
-        _check(case_names.count(c.name) == 1, f"simulation.case[{i}].name", c.name, "names must be unique")
+        _check(case_names.index(c.name) == i, f"simulation.case[{i}].name", c.name,
+               f"names must be unique (also simulation.case[{case_names.index(c.name)}])")
     _check(len(sim.mass_scale) <= MAX_MASS_CASES, "simulation.mass_scale", len(sim.mass_scale),
            f"at most {MAX_MASS_CASES} mass cases")
     for i, c in enumerate(sim.controllers):
