@@ -363,3 +363,33 @@ def test_integrator_failure_on_a_chain_names_the_case():
     loop = ClosedLoop(spec, model, REF3, law, max_num_steps=10)
     with pytest.raises(SimError, match=r"componentwise-joint at case 'low' at t = .*CV_TOO_MUCH_WORK"):
         loop.simulate(points(spec)[1])
+
+
+@pytest.mark.slow
+def test_cli_runs_the_baselines_when_the_certificate_cannot_be_computed(tmp_path, capsys):
+    """A chain whose bounds cannot be proved within one box: `proposed` is skipped with the reason, exit 0."""
+    from sim.__main__ import main
+
+    path = tmp_path / "arm.toml"
+    path.write_text(open("examples/nlink/arm2_vertical.toml").read() + """
+[bounds]
+max_boxes = 1
+
+[[trajectory]]
+name = "circle"
+kind = "circle"
+center = [0.9, 0.6]
+radius = 0.2
+tf = 1.0
+start = [1.0, 0.7]
+""")
+    assert main([str(path), "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "proposed: not run: certificate undecided" in " ".join(out.split())
+    doc = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert doc["n_joints"] == 2 and doc["certificate_verdict"] is None
+    assert doc["skipped"]["proposed"].startswith("not run: certificate undecided")
+    assert [r["name"] for r in doc["runs"]] == [f"{c}-circle-{k}" for c in ("componentwise", "vector")
+                                               for k in ("nominal", "low", "high")]
+    for run in doc["runs"]:  # started off the path: each |s_i| is reached in finite time, and it is reported
+        assert run["reachability_checked"] > 0 and all(t is not None and t > 0 for t in run["reach_time"])
