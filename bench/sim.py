@@ -1,97 +1,160 @@
-"""Benchmark of the closed-loop simulation (run by hand: ``python bench/sim.py [--cert CERT.json]``).
+"""Benchmark of the closed-loop simulation for n joints (run by hand: ``python bench/sim.py``).
 
-1. One run (proposed, circle, +27 % masses, default tolerances) with CasADi CVODES and with scipy
-   ``solve_ivp`` BDF on the independent numpy right-hand side of :mod:`sim.crosscheck`, in this process;
-   prints the wall-time ratio (target: CasADi >= 30x faster) and the largest state difference.
-2. The whole default sweep (18 runs; references, baseline gains and integrators built inside the timing;
-   the certificate is not) (target: < 3 s).
-3. Batch mode: ``simulate_batch`` on N mass samples drawn uniformly from the certified box, CasADi ``map``
-   with threads, against the same samples one by one; prints runs per second.
+1. One run per n = 2, 3, 4, 6 (``proposed``, every parameter at the high end of its box, default tolerances):
+   CasADi CVODES (:class:`sim.ClosedLoop`) against scipy ``solve_ivp`` BDF on the same model, the same controller
+   and the same tolerances written with Pinocchio (ABA plant, CRBA/RNEA nominal model: ``tests/pin_loop.py``), in
+   this process. Timed: CasADi states only, CasADi whole run (+ e, s, sdot, u, K, tip on the grid, quadratures),
+   scipy states only; the largest state difference says they solved the same problem. n = 2 is the paper's arm on
+   its circle; n ≥ 3 a vertical rod chain with payload, friction and a sine disturbance on a minimum-jerk joint move.
+2. Batch mode: ``simulate_batch`` on random points of the box (CasADi ``map`` with threads) for n = 2..6, runs/s,
+   against the same points one by one with full outputs.
+
+The proposed law's gains come from ``tests/sim_fixture.chain_gains_certificate`` (sampled stand-in bounds: a timing
+benchmark needs the law's cost, not a certificate). The machine load is printed (``os.getloadavg``).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+ROOT = Path(__file__).resolve().parent.parent
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
-from sim import ClosedLoop, control_law, prepare, run_sweep, simulate_batch  # noqa: E402
-from sim.crosscheck import NumpyLoop  # noqa: E402
-from verify.spec import default_spec  # noqa: E402
+from joint_reference import joint_reference  # noqa: E402
+from pin_loop import PinocchioLoop, quintic  # noqa: E402
+from sim_fixture import chain_gains_certificate  # noqa: E402
+
+from sim import ClosedLoop, control_law, reference  # noqa: E402
+from sim.cases import point_at, points  # noqa: E402
+from sim.crosscheck import joint_reference as circle_joint_reference  # noqa: E402
+from verify.chain import ChainModel  # noqa: E402
+from verify.gains import gain_law  # noqa: E402
+from verify.spec import default_spec, parse_spec  # noqa: E402
 
 
-def _certificate(spec, path):
-    if path:
-        return json.loads(Path(path).read_text())
-    import verify
+def chain_spec(n: int):
+    """A vertical rod chain of n links with payload, friction, ±10 % inertial and ±20 % friction uncertainty."""
+    links = "".join(f"""
+[[arm.link]]
+length = {0.8 - 0.08 * i:.3f}
+mass = {4.0 / (i + 1):.4f}
+com = {(0.8 - 0.08 * i) / 2:.4f}
+inertia = {4.0 / (i + 1) * (0.8 - 0.08 * i) ** 2 / 12:.6f}
+viscous = 0.2
+coulomb = 0.1
+""" for i in range(n))
+    q = ", ".join(["[-3.14159, 3.14159]"] * (n - 1))
+    return parse_spec(f"""[arm]
+gravity = 9.81
+{links}
+[arm.payload]
+mass = 0.3
+[uncertainty]
+mass = {[0.1] * n}
+inertia = {[0.1] * n}
+payload = 0.2
+friction = {[0.2] * n}
+disturbance = {[0.2] * n}
+q = [{q}]
+[controller]
+lambda = {[5.0] * n}
+eta = {[0.01] * n}
+tanh_slope = 1000.0
+[simulation]
+disturbance = "sine"
+disturbance_amplitude = {[0.1] * n}
+""")
 
-    print("computing the certificate with verify.certify (not timed) ...", flush=True)
-    return verify.certify(spec)
+
+def setup(n: int):
+    """(spec, loop, point, numpy reference, x0) of the benchmark run for n joints."""
+    if n == 2:
+        spec = default_spec()
+        ref = reference(spec.trajectory[0], spec.arm)
+
+        def ref_fn(t):
+            r, rd, rdd = circle_joint_reference(spec.trajectory[0], spec.arm.lengths, [t])
+            return r[0], rd[0], rdd[0]
+    else:
+        spec = chain_spec(n)
+        start, end = np.linspace(0.2, -0.3, n), np.linspace(0.9, 0.4, n)
+        ref, ref_fn = joint_reference(spec.arm, start, end, 2.0), quintic(start, end, 2.0)
+    model = ChainModel(spec.arm)
+    gains = gain_law(spec, chain_gains_certificate(spec))
+    t0 = time.perf_counter()
+    loop = ClosedLoop(spec, model, ref, control_law("proposed", spec, model, ref, gains))
+    build = time.perf_counter() - t0
+    point = points(spec)[1 if n == 2 else 2]  # +27 % (paper) / every parameter high
+    return spec, loop, point, ref_fn, gains, build
+
+
+def one_run(n: int, reps: int) -> None:
+    spec, loop, point, ref_fn, gains, build = setup(n)
+    p = loop.parameters(point)
+    loop.simulate(point)  # warm-up
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        res = loop.simulate(point)
+    t_whole = (time.perf_counter() - t0) / reps
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        loop.integrator(x0=loop.x0, p=p)
+    t_states = (time.perf_counter() - t0) / reps
+    sim = spec.simulation
+    peer = PinocchioLoop(spec, point, "proposed", ref_fn, gains)
+    t0 = time.perf_counter()
+    sol = peer.solve(loop.x0, loop.tgrid, sim.rtol, sim.atol)
+    t_scipy = time.perf_counter() - t0
+    diff = np.abs(np.hstack([res.arrays["q"], res.arrays["qdot"]]) - sol.y.T).max()
+    print(f"n = {n}: {loop.name} at {point.name}, {loop.tgrid.size} outputs, rtol = {sim.rtol:g}, atol = {sim.atol:g}; "
+          f"build {build:.2f} s")
+    print(f"  CasADi CVODES states {t_states * 1e3:7.1f} ms ({res.stats.get('nsteps')} steps); whole run "
+          f"{t_whole * 1e3:7.1f} ms; scipy BDF + Pinocchio states {t_scipy * 1e3:8.1f} ms ({sol.nfev} RHS calls, "
+          f"{sol.njev} Jacobians)")
+    print(f"  ratio scipy/CasADi: states {t_scipy / t_states:.1f}x, whole run {t_scipy / t_whole:.1f}x "
+          f"(target >= 30x); max |state difference| = {diff:.2e}", flush=True)
+
+
+def batch(n: int, samples: int, threads: int) -> None:
+    spec, loop, point, _, _, _ = setup(n)
+    rng = np.random.default_rng(0)
+    c = np.array([*spec.uncertainty.mass, *spec.uncertainty.inertia, spec.uncertainty.payload,
+                  *spec.uncertainty.friction])
+    pts = [point_at(spec, f"s{k}", o) for k, o in enumerate(rng.uniform(-1, 1, (samples, c.size)) * c)]
+    loop.simulate_batch(pts[:2], threads=threads)  # warm-up
+    t0 = time.perf_counter()
+    out = loop.simulate_batch(pts, threads=threads)
+    t_batch = time.perf_counter() - t0
+    k = min(samples, 8)
+    t0 = time.perf_counter()
+    serial = [loop.simulate(pt).INE for pt in pts[:k]]
+    t_serial = time.perf_counter() - t0
+    agree = np.abs(np.array(serial) - out["INE"][:k]).max()
+    print(f"batch n = {n}: {samples} runs in {t_batch:.2f} s = {samples / t_batch:.1f} runs/s ({threads} threads, "
+          f"final values only); one by one with full outputs {k / t_serial:.1f} runs/s; INE agree to {agree:.1e} "
+          f"(absolute; INE ≈ {np.mean(serial):.2e})",
+          flush=True)
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cert", default=None)
-    ap.add_argument("--samples", type=int, default=200)
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--samples", type=int, default=32)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--n", type=int, nargs="*", default=[2, 3, 4, 6])
     args = ap.parse_args()
-    spec = default_spec()
-    cert = _certificate(spec, args.cert)
-    setup = prepare(spec, cert)
-    ref = setup.references["circle"]
-    masses = np.asarray(spec.arm.masses) * 1.27
-    loop = ClosedLoop(spec, setup.model, ref, control_law("proposed", spec, setup.model, ref, setup.gains))
-    loop.simulate(masses)  # warm-up
-    reps = 10
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        res = loop.simulate(masses)
-    t_casadi = (time.perf_counter() - t0) / reps
-    loop.integrator(x0=loop.x0, p=masses)
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        loop.integrator(x0=loop.x0, p=masses)
-    t_integrate = (time.perf_counter() - t0) / reps
-    sim = spec.simulation
-    npl = NumpyLoop(spec, ref.trajectory, "proposed", masses, gains=setup.gains, q0=ref.q0)
-    t0 = time.perf_counter()
-    sol = npl.solve(loop.tgrid, sim.rtol, sim.atol)
-    t_scipy = time.perf_counter() - t0
-    diff = np.abs(np.hstack([res.arrays["q"], res.arrays["qdot"]]) - sol.y.T).max()
-    print(f"one run (proposed-circle-p27, rtol={sim.rtol:g}, atol={sim.atol:g}, {loop.tgrid.size} outputs):")
-    print(f"  CasADi CVODES, states on the grid + quadratures {t_integrate * 1e3:8.1f} ms "
-          f"({res.stats.get('nsteps')} steps)")
-    print(f"  CasADi whole run (+ e, s, sdot, u, K, ee on the grid) {t_casadi * 1e3:8.1f} ms")
-    print(f"  scipy BDF, states on the grid {t_scipy * 1e3:8.1f} ms ({sol.nfev} RHS calls, {sol.njev} Jacobians)")
-    print(f"  ratio scipy/CasADi: like for like (states) {t_scipy / t_integrate:.1f}x, against the whole run "
-          f"{t_scipy / t_casadi:.1f}x (target >= 30x); max |state difference| = {diff:.2e}")
-
-    t0 = time.perf_counter()
-    sweep = run_sweep(prepare(spec, cert))
-    t_sweep = time.perf_counter() - t0
-    print(f"default sweep: {len(sweep.metrics)} runs in {t_sweep:.2f} s (target < 3 s)")
-
-    rng = np.random.default_rng(0)
-    c = np.asarray(spec.uncertainty.mass)
-    samples = np.asarray(spec.arm.masses) * (1 + rng.uniform(-1, 1, (args.samples, 2)) * c)
-    simulate_batch(setup, "proposed", "circle", samples[:2], threads=args.threads)  # warm-up
-    t0 = time.perf_counter()
-    batch = simulate_batch(setup, "proposed", "circle", samples, threads=args.threads)
-    t_batch = time.perf_counter() - t0
-    n_serial = min(args.samples, 40)
-    t0 = time.perf_counter()
-    serial = [loop.simulate(m).INE for m in samples[:n_serial]]
-    t_serial = time.perf_counter() - t0
-    agree = np.abs(np.array(serial) - batch["INE"][:n_serial]).max() / max(serial)
-    print(f"batch: {args.samples} samples in {t_batch:.2f} s = {args.samples / t_batch:.0f} runs/s "
-          f"({args.threads} threads, final values only); one by one with full outputs: "
-          f"{n_serial / t_serial:.0f} runs/s; INE agree to {agree:.1e} (relative)")
+    print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} ({os.cpu_count()} CPUs)")
+    for n in args.n:
+        one_run(n, args.reps)
+    for n in range(2, 7):
+        batch(n, args.samples, args.threads)
+    print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     return 0
 
 

@@ -25,7 +25,7 @@ import numpy as np
 from verify.chain import parameter_names
 from verify.spec import Spec, paper_class_violation
 
-__all__ = ["Point", "points", "mass_tag", "point_from_masses", "friction_names", "offsets_in_box"]
+__all__ = ["Point", "points", "point_at", "mass_tag", "point_from_masses", "friction_names", "offsets_in_box"]
 
 
 def mass_tag(mass_scale: float) -> str:
@@ -77,7 +77,8 @@ def _radii(spec: Spec) -> np.ndarray:
     return np.array([*unc.mass, *unc.inertia, unc.payload, *unc.friction], dtype=float)
 
 
-def _point(spec: Spec, name: str, offsets, mass_scale: float | None = None) -> Point:
+def point_at(spec: Spec, name: str, offsets, mass_scale: float | None = None) -> Point:
+    """The point ``name`` at relative ``offsets`` (layout of :attr:`Point.offsets`) from nominal."""
     n = spec.arm.n
     offsets = np.asarray(offsets, dtype=float)
     pi_o, phi_o = _nominal(spec)
@@ -101,7 +102,7 @@ def point_from_masses(spec: Spec, masses, name: str | None = None, mass_scale: f
     masses = np.asarray(masses, dtype=float).reshape(n)
     offsets = np.zeros(3 * n + 1)
     offsets[:n] = masses / np.asarray(spec.arm.masses, dtype=float) - 1.0
-    point = _point(spec, name or "masses", offsets, mass_scale)
+    point = point_at(spec, name or "masses", offsets, mass_scale)
     pi = point.pi.copy()
     pi[:n] = masses  # exactly the masses asked for (not nominal·(1 + masses/nominal - 1))
     return Point(point.name, offsets, pi, point.phi, mass_scale)
@@ -112,17 +113,17 @@ def points(spec: Spec) -> list[Point]:
     n = spec.arm.n
     sim = spec.simulation
     if sim.cases:
-        return [_point(spec, c.name, [*c.mass, *c.inertia, c.payload, *c.friction]) for c in sim.cases]
+        return [point_at(spec, c.name, [*c.mass, *c.inertia, c.payload, *c.friction]) for c in sim.cases]
     if paper_class_violation(spec) is None:
         nominal = np.asarray(spec.arm.masses, dtype=float)
         out = []
         for s in sim.mass_scale:
             offsets = np.zeros(3 * n + 1)
             offsets[:n] = s
-            p = _point(spec, mass_tag(s), offsets, float(s))
+            p = point_at(spec, mass_tag(s), offsets, float(s))
             pi = p.pi.copy()
             pi[:n] = nominal * (1.0 + s)  # the masses as the paper's runs computed them
             out.append(Point(p.name, offsets, pi, p.phi, float(s)))
         return out
     c = _radii(spec)
-    return [_point(spec, "nominal", np.zeros_like(c)), _point(spec, "low", -c), _point(spec, "high", c)]
+    return [point_at(spec, "nominal", np.zeros_like(c)), point_at(spec, "low", -c), point_at(spec, "high", c)]

@@ -19,6 +19,7 @@ exactly the samples.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -104,9 +105,13 @@ class Disturbance:
         t = np.asarray(t, dtype=float)
         if not self.active:
             return np.zeros((t.size, self.n))
+        return np.asarray(self._function.map(t.size)(t[None, :], np.asarray(p, dtype=float))).T
+
+    @functools.cached_property
+    def _function(self) -> ca.Function:
+        """(t, p) -> d, built once per disturbance (a closed loop evaluates it after every run)."""
         ts, ps = ca.SX.sym("t"), ca.SX.sym("p", self.n_params)
-        f = ca.Function("d", [ts, ps], [self.expression(ts, ps)])
-        return np.asarray(f.map(t.size)(t[None, :], np.asarray(p, dtype=float))).T
+        return ca.Function("d", [ts, ps], [self.expression(ts, ps)])
 
 
 def noise_samples(sim: Simulation, n: int, seed: int | None = None, level: float = 1.0) -> np.ndarray:

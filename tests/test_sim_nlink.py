@@ -12,9 +12,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from joint_reference import joint_reference, sine_reference
+from pin_loop import PinocchioLoop, quintic
 from scipy.integrate import quad, solve_ivp
 from sim_fixture import chain_gains_certificate
-from test_chain_pinocchio import crba, pinocchio_model
+from test_chain_pinocchio import pinocchio_model
 
 from sim import ClosedLoop, SimError, control_law, prepare, run_sweep, torque_floor, write_outputs
 from sim.cases import offsets_in_box, points
@@ -74,56 +75,7 @@ START, END, TF = np.array([0.2, 0.6, -0.4]), np.array([0.9, -0.3, 0.5]), 2.0
 REF3 = joint_reference(SPEC3.arm, START, END, TF)
 
 
-def _quintic(t):
-    """r, ṙ, r̈ of REF3 in closed form."""
-    s = t / TF
-    d = END - START
-    return (START + d * (10 * s**3 - 15 * s**4 + 6 * s**5), d * (30 * s**2 - 60 * s**3 + 30 * s**4) / TF,
-            d * (60 * s - 180 * s**2 + 120 * s**3) / TF**2)
-
-
-class PinocchioLoop:
-    """The same closed loop written with Pinocchio: ABA for the true plant, CRBA/RNEA for the nominal model and the
-    unit-parameter models for |w|⁺; nothing from verify.chain or CasADi."""
-
-    def __init__(self, spec, point, controller, gains=None, U=None):
-        arm, n = spec.arm, spec.arm.n
-        self.n, self.spec, self.controller, self.gains, self.U = n, spec, controller, gains, U
-        self.true = pinocchio_model(arm, point.pi)
-        pi_o = np.array([*arm.masses, *(k.inertia for k in arm.links), arm.payload.mass])
-        self.nominal = pinocchio_model(arm, pi_o)
-        self.phi, self.phi_o = point.phi, np.array([*(k.viscous for k in arm.links), *(k.coulomb for k in arm.links)])
-        unc = spec.uncertainty
-        rel = np.array([*unc.mass, *unc.inertia, unc.payload])
-        self.units = [(r * p, pinocchio_model(arm, np.eye(pi_o.size)[k])) for k, (r, p) in enumerate(zip(rel, pi_o))
-                      if r * p > 0]
-        self.dphi = np.r_[unc.friction, unc.friction] * self.phi_o
-        sim = spec.simulation
-        self.a, self.w = np.asarray(sim.disturbance_amplitude), 2 * np.pi * sim.disturbance_frequency
-        self.vs = sim.coulomb_smoothing
-        ctl = spec.controller
-        self.lam, self.eta, self.slope = np.asarray(ctl.lambda_), np.asarray(ctl.eta), ctl.tanh_slope
-
-    def friction(self, qd, phi):
-        return phi[:self.n] * qd + phi[self.n:] * np.tanh(qd / self.vs)
-
-    def control(self, t, q, qd):
-        r, rd, rdd = _quintic(t)
-        s = (qd - rd) + self.lam * (q - r)
-        if self.controller == "componentwise":
-            return -self.U * np.tanh(self.slope * s)
-        g = self.gains
-        w = sum(d * np.abs(pin.rnea(*model, q, qd, 0 * qd)) for d, model in self.units)
-        w = w + self.dphi[:self.n] * np.abs(qd) + self.dphi[self.n:] + np.asarray(self.spec.uncertainty.disturbance)
-        K = g.inverse @ (g.M_inv_upper @ w + self.lam * (np.abs(qd) + np.abs(rd)) + np.abs(rdd) + self.eta)
-        V = -K * np.tanh(self.slope * s)
-        return (crba(*self.nominal, q) @ V + pin.rnea(*self.nominal, q, qd, 0 * qd)
-                + self.friction(qd, self.phi_o))
-
-    def rhs(self, t, x):
-        q, qd = x[:self.n], x[self.n:]
-        u = self.control(t, q, qd) + self.a * np.sin(self.w * t)
-        return np.r_[qd, pin.aba(*self.true, q, qd, u - self.friction(qd, self.phi))]
+QUINTIC = quintic(START, END, TF)  # r, ṙ, r̈ of REF3 in closed form
 
 
 @pytest.mark.parametrize("controller", ["proposed", "componentwise"])
@@ -136,7 +88,7 @@ def test_three_joint_closed_loop_agrees_with_a_pinocchio_plant_under_solve_ivp(c
     point = points(spec)[2]  # every parameter at the high end of its box
     offset = np.array([0.05, -0.05, 0.03])
     res = loop.simulate(point, offset=offset)
-    peer = PinocchioLoop(spec, point, controller, gains, np.asarray(base["componentwise"]))
+    peer = PinocchioLoop(spec, point, controller, QUINTIC, gains, np.asarray(base["componentwise"]))
     sol = solve_ivp(peer.rhs, (0.0, 0.4), np.r_[START + offset, np.zeros(3)], method="BDF", t_eval=loop.tgrid,
                     rtol=1e-10, atol=1e-10)
     assert sol.success
