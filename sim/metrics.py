@@ -274,7 +274,9 @@ def _finite(value: float) -> float | None:
 
 
 def run_metrics(spec: Spec, result: RunResult, case: Point | float | None = None) -> dict[str, Any]:
-    """The metrics.json entry of one run (layout in CONTRACTS.md, plus the grouped violation intervals).
+    """The metrics.json entry of one run: names, the parameter point (``case``, ``pi``, ``phi``; ``mass_scale`` for
+    a point of the paper's ``simulation.mass_scale``), the box flags, the quadratures, per-joint lists and the
+    reachability check with its grouped violation intervals.
 
     ``case`` is the run's parameter point (default: the result's), or the paper's mass scale s; per-joint lists
     have length n.
