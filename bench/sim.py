@@ -26,7 +26,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
-from joint_reference import joint_reference  # noqa: E402
 from pin_loop import PinocchioLoop, quintic  # noqa: E402
 from sim_fixture import chain_gains_certificate  # noqa: E402
 
@@ -35,7 +34,7 @@ from sim.cases import point_at, points  # noqa: E402
 from sim.crosscheck import joint_reference as circle_joint_reference  # noqa: E402
 from verify.chain import ChainModel  # noqa: E402
 from verify.gains import gain_law  # noqa: E402
-from verify.spec import default_spec, parse_spec  # noqa: E402
+from verify.spec import Trajectory, default_spec, parse_spec  # noqa: E402
 
 
 def chain_spec(n: int):
@@ -84,7 +83,8 @@ def setup(n: int):
     else:
         spec = chain_spec(n)
         start, end = np.linspace(0.2, -0.3, n), np.linspace(0.9, 0.4, n)
-        ref, ref_fn = joint_reference(spec.arm, start, end, 2.0), quintic(start, end, 2.0)
+        traj = Trajectory(name="joint", kind="quintic", tf=2.0, q_start=tuple(start), q_end=tuple(end))
+        ref, ref_fn = reference(traj, spec.arm), quintic(start, end, 2.0)
     model = ChainModel(spec.arm)
     gains = gain_law(spec, chain_gains_certificate(spec))
     t0 = time.perf_counter()

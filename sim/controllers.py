@@ -57,7 +57,7 @@ from verify.spec import Spec
 from .errors import SimError
 from .trajectories import Reference
 
-__all__ = ["ControlLaw", "sliding_variable", "smoothed_friction", "chain_model", "reference_torque",
+__all__ = ["ControlLaw", "sliding_variable", "smoothed_friction", "chain_model",
            "proposed_law", "componentwise_law", "vector_law", "baseline_gains", "box_radii", "control_law", "LAWS",
            "MAX_VERTEX_PARAMETERS"]
 
@@ -99,20 +99,6 @@ def smoothed_friction(qd, phi, v_s: float):
     """F_s(q̇; φ) = b∘q̇ + f∘tanh(q̇/v_s): the Coulomb term f∘sign(q̇) smoothed on the scale v_s (rad/s)."""
     n = qd.shape[0]
     return phi[:n] * qd + phi[n:] * ca.tanh(qd / v_s)
-
-
-def reference_torque(ref: Reference, model: ChainModel) -> ca.Function:
-    """τ_ref(t, π, φ) = M(r) r̈ + N(r, ṙ) + g(r) + F(ṙ): the inverse dynamics along the reference (Coulomb by
-    sign(ṙ), as :meth:`ChainModel.F`).
-
-    It is the torque a perfect tracker spends and, on the sliding manifold near the reference, the equivalent
-    control of any sliding-mode law on s = ė + λe. (The contract's ``Reference.torque(model)``; written here from
-    ``ref.symbolic`` so that it serves any reference object with that method.)
-    """
-    n = model.n
-    t, pi, phi = ca.SX.sym("t"), ca.SX.sym("pi", model.pi_o.size), ca.SX.sym("phi", 2 * n)
-    _, r, rdot, rddot = ref.symbolic(t)
-    return ca.Function("torque", [t, pi, phi], [model.tau(r, rdot, rddot, pi, phi)], ["t", "pi", "phi"], ["tau"])
 
 
 def sliding_variable(q, qd, r, rd, lambda_):
@@ -193,7 +179,7 @@ def _max_over_time(fun, tf: float, values: np.ndarray, tt: np.ndarray) -> float:
 def _affine_parts(spec: Spec, model: ChainModel, ref: Reference) -> tuple[ca.Function, np.ndarray]:
     """(t -> (τ_o (n), D (n×p)) with D_ik = Δθ_k ∂τ_ref,i/∂θ_k over the p uncertain parameters, Δθ of those)."""
     n = model.n
-    torque = reference_torque(ref, model)
+    torque = ref.torque(model)  # τ_ref(t, π, φ), Coulomb by sign(ṙ)
     t, theta = ca.SX.sym("t"), ca.SX.sym("theta", model.pi_o.size + 2 * n)
     tau = torque(t, theta[:model.pi_o.size], theta[model.pi_o.size:])
     radii = box_radii(spec)

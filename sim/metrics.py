@@ -12,7 +12,7 @@ the shares of all frequencies sum to 1). The reachability margin of a run is the
 the grid points outside the boundary layer (-inf if there are none): > 0 is a violation.
 
 The torque floor of a reference is INU of the exact inverse dynamics M(r) r̈ + N(r, ṙ) + g(r) + F(ṙ) with the
-nominal parameters (:func:`sim.controllers.reference_torque`, adaptive composite Gauss-Legendre): what a perfect
+nominal parameters (:meth:`sim.Reference.torque`, adaptive composite Gauss-Legendre): what a perfect
 tracker would spend, the yardstick for every controller's INU.
 
 A run lies in the certified box (:func:`in_certified_box`) when its parameter point does (:mod:`sim.cases`) and
@@ -25,13 +25,12 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy.optimize import brentq
 
 from verify.spec import Spec
 
 from .cases import Point, mass_tag, offsets_in_box, point_from_masses, points
 from .closedloop import RunResult
-from .controllers import chain_model, reference_torque
+from .controllers import chain_model
 from .errors import SimError
 from .trajectories import Reference
 
@@ -136,42 +135,30 @@ INU_READINGS = {
 }
 
 
-def _reversals(ref: Reference, model, tf: float) -> np.ndarray:
-    """Times in (0, tf) where some ṙ_i with Coulomb friction changes sign (the inverse dynamics jumps there)."""
-    joints = [i for i, f in enumerate(model.phi_o[model.n:]) if f != 0]
-    if not joints:
-        return np.zeros(0)
-    tt = np.linspace(0.0, tf, 20001)
-    rd = ref.evaluate(tt)["rdot"]
-    out = []
-    for i in joints:
-        f = lambda t, i=i: float(ref.evaluate([t])["rdot"][0, i])  # noqa: E731
-        for k in np.flatnonzero(np.sign(rd[:-1, i]) * np.sign(rd[1:, i]) < 0):
-            out.append(brentq(f, tt[k], tt[k + 1], xtol=1e-14))
-    return np.unique(out)
-
-
 def torque_floor(spec: Spec, model: Any, ref: Reference, *, reading: str = "INU",
                  rel_tol: float = 1e-12) -> float:
-    """The ``reading`` of INU (:data:`INU_READINGS`, default ∫‖·‖₂ dt) of M(r) r̈ + N(r, ṙ) + g(r) + F(ṙ) at the
-    nominal parameters.
+    """The ``reading`` of INU (:data:`INU_READINGS`, default ∫‖·‖₂ dt) of the inverse dynamics along the reference,
+    M(r) r̈ + N(r, ṙ) + g(r) + F(ṙ), at the nominal parameters (π, φ) of ``spec.arm`` (:class:`ChainModel`; the
+    paper engine's ArmModel is replaced by the chain of the same arm).
 
-    Composite 10-point Gauss-Legendre on 2^k equal panels, k raised until two successive estimates agree to
-    ``rel_tol`` (the integrand is a smooth function of t given in closed form, so this converges fast; an
-    ODE quadrature at the loop's tolerances would carry its ~1e-7 relative error into the yardstick). Coulomb
-    friction makes the integrand jump where a joint's ṙ_i changes sign: those times are panel edges too.
+    Composite 10-point Gauss-Legendre on 2^k equal panels per piece, k raised until two successive estimates agree
+    to ``rel_tol`` (the integrand is a smooth function of t given in closed form, so this converges fast; an
+    ODE quadrature at the loop's tolerances would carry its ~1e-7 relative error into the yardstick). With Coulomb
+    friction the pieces are split where a ṙ_i of a joint with f_i ≠ 0 changes sign (:meth:`Reference.smooth_pieces`),
+    so that each piece is smooth.
     """
     _, integrand, finish = INU_READINGS[reading]
-    model = chain_model(spec, model)
-    tau = reference_torque(ref, model)
-    pi, phi = model.pi_o, model.phi_o
+    chain = chain_model(spec, model)
+    tau = ref.torque(chain)
+    pi, phi = chain.pi_o, chain.phi_o
+    edges = ref.smooth_pieces(np.flatnonzero(phi[chain.n:]))
     nodes, weights = np.polynomial.legendre.leggauss(10)
-    breaks = _reversals(ref, model, ref.tf)
 
     def estimate(panels: int) -> float:
-        edges = np.union1d(np.linspace(0.0, ref.tf, panels + 1), breaks)
-        half = 0.5 * np.diff(edges)
-        t = ((edges[:-1] + half)[:, None] + half[:, None] * nodes[None, :]).ravel()
+        grid = np.concatenate([np.linspace(a, b, panels + 1)[:-1] for a, b in zip(edges[:-1], edges[1:])]
+                              + [edges[-1:]])
+        half = 0.5 * np.diff(grid)
+        t = ((grid[:-1] + half)[:, None] + half[:, None] * nodes[None, :]).ravel()
         values = integrand(np.asarray(tau.map(t.size)(t[None, :], pi, phi)))
         return float(np.sum(values.reshape(half.size, -1) * weights[None, :] * half[:, None]))
 

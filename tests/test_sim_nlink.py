@@ -11,20 +11,19 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from joint_reference import joint_reference, sine_reference
 from pin_loop import PinocchioLoop, quintic
 from scipy.integrate import quad, solve_ivp
 from sim_fixture import chain_gains_certificate
 from test_chain_pinocchio import pinocchio_model
 
-from sim import ClosedLoop, SimError, control_law, prepare, run_sweep, torque_floor, write_outputs
+from sim import ClosedLoop, SimError, control_law, prepare, reference, run_sweep, torque_floor, write_outputs
 from sim.cases import offsets_in_box, points
-from sim.controllers import MAX_VERTEX_PARAMETERS, baseline_gains, box_radii, reference_torque
+from sim.controllers import MAX_VERTEX_PARAMETERS, baseline_gains, box_radii
 from sim.metrics import box_label, in_certified_box
 from verify.chain import ChainModel
 from verify.gains import gain_law
 from verify.model import ArmModel
-from verify.spec import DEFAULT_TOML, SpecError, default_spec, parse_spec
+from verify.spec import DEFAULT_TOML, SpecError, Trajectory, default_spec, parse_spec
 
 ARM3 = """
 [arm]
@@ -72,6 +71,22 @@ disturbance_frequency = 2.0
 """
 SPEC3 = parse_spec(ARM3 + SIM3)
 START, END, TF = np.array([0.2, 0.6, -0.4]), np.array([0.9, -0.3, 0.5]), 2.0
+
+
+def joint_reference(arm, start, end, tf):
+    """sim's quintic (minimum-jerk) joint-space reference from ``start`` to ``end``."""
+    traj = Trajectory(name="joint", kind="quintic", tf=tf, q_start=tuple(start), q_end=tuple(end))
+    return reference(traj, arm)
+
+
+def sine_reference(arm, offset, amplitude, tf):
+    """sim's sines reference r_i = offset_i + amplitude_i sin(2π t/tf) (ṙ_i changes sign at tf/4 and 3tf/4)."""
+    n = arm.n
+    traj = Trajectory(name="sine", kind="sines", tf=tf, offset=tuple(offset),
+                      amplitude=tuple((a,) for a in amplitude), frequency=((1.0 / tf,),) * n, phase=((0.0,),) * n)
+    return reference(traj, arm)
+
+
 REF3 = joint_reference(SPEC3.arm, START, END, TF)
 
 
@@ -124,7 +139,7 @@ def test_torque_floor_is_the_rnea_inverse_dynamics_with_gravity_and_friction():
 def _vertex_maxima(spec, ref, tt):
     """max over t in ``tt`` and every vertex of the box of |τ_i| (n) and of ‖τ‖, by brute force."""
     model = ChainModel(spec.arm)
-    torque = reference_torque(ref, model).map(tt.size)
+    torque = ref.torque(model).map(tt.size)
     theta_o = np.concatenate([model.pi_o, model.phi_o])
     radii = box_radii(spec)
     active = np.flatnonzero(radii > 0)

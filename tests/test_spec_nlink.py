@@ -177,9 +177,10 @@ def test_the_paper_class_predicate_names_the_first_field_outside(field, extra):
     assert paper_class_violation(default_spec()) is None and require_paper_class(default_spec()) == default_spec()
 
 
-@pytest.mark.parametrize("module", ["sim", pytest.param("reports", marks=pytest.mark.slow)])
-def test_sim_and_reports_refuse_a_spec_outside_the_paper_class_with_one_line(tmp_path, module):
-    """verify.bounds certifies any planar chain; the simulation and the report are still the paper's (issue 10)."""
+@pytest.mark.parametrize("module", [pytest.param("reports", marks=pytest.mark.slow)])
+def test_reports_refuse_a_spec_outside_the_paper_class_with_one_line(tmp_path, module):
+    """verify.bounds certifies and sim simulates any planar chain (tests/test_sim_nlink.py); the report is still
+    the paper's (issue 10)."""
     spec = tmp_path / "arm3.toml"
     spec.write_text(THREE)
     out = tmp_path / "out"
@@ -206,7 +207,8 @@ def nlink_specs(draw):
                       payload=draw(st.floats(0, 1)), friction=draw(rel), disturbance=draw(rel))
     base = default_spec()
     ctl = dataclasses.replace(base.controller, lambda_=(5.0,) * n, eta=(0.01,) * n)
-    return dataclasses.replace(base, arm=arm, uncertainty=unc, controller=ctl)
+    # trajectory=(): the default references of this arm (the paper's task-space two need its geometry)
+    return dataclasses.replace(base, arm=arm, uncertainty=unc, controller=ctl, trajectory=())
 
 
 @settings(max_examples=60, deadline=None)
