@@ -26,6 +26,7 @@ from verify.trust import CertificateRefused, checked_certificate
 from .errors import SimError
 from .metrics import box_label
 from .sweep import Sweep, prepare, references, run_sweep, write_outputs
+from .trajectories import describe_excursions
 
 
 def _certificate(spec, path):
@@ -114,6 +115,10 @@ def main(argv=None) -> int:
     console.print(_table(sweep))
     for name, why in setup.skipped.items():
         console.print(f"{name}: {why}", markup=False, highlight=False)
+    for entry in sweep.reference:  # a reference outside the certified q ranges: warned, not refused
+        why = describe_excursions(setup.references[entry["trajectory"]], entry["q_range_excursions"])
+        if why is not None:
+            console.print(f"warning: {why}", markup=False, highlight=False)
     console.print(LEGEND, markup=False, highlight=False)
     if setup.gains is not None:
         console.print(f"proposed: gains of formulation {setup.gains.formulation!r}; certificate verdict "

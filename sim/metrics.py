@@ -32,7 +32,7 @@ from .cases import Point, mass_tag, offsets_in_box, point_from_masses, points
 from .closedloop import RunResult
 from .controllers import chain_model
 from .errors import SimError
-from .trajectories import Reference
+from .trajectories import Reference, outside_q_ranges
 
 __all__ = ["INU_READINGS", "reach_times", "reachability", "peak_torque", "torque_floor", "in_certified_box",
            "masses_in_box", "q2_in_box", "q_in_box", "parameters_in_box", "box_label", "case_point", "mass_tag",
@@ -200,24 +200,17 @@ def parameters_in_box(spec: Spec, case: Point | float) -> bool:
     return offsets_in_box(spec, case.offsets)
 
 
-def _angle_in_range(lo: float, hi: float, q: np.ndarray) -> bool:
-    """Every angle of ``q`` in [lo, hi] up to whole turns (the bounds depend on it through sin and cos only)."""
-    q = np.asarray(q, dtype=float)
-    wrapped = lo + np.mod(q - lo, 2 * np.pi)  # in [lo, lo + 2π)
-    return bool(np.all(((q >= lo) & (q <= hi)) | (wrapped <= hi)))
-
-
 def q2_in_box(spec: Spec, q2: np.ndarray) -> bool:
     """True when every elbow angle of the run lies in the certified range (up to whole turns: the bounds
-    depend on q2 through sin q2 and cos q2 only)."""
-    lo, hi = spec.uncertainty.q2
-    return _angle_in_range(lo, hi, q2)
+    depend on q2 through sin q2 and cos q2 only; :func:`sim.trajectories.outside_q_ranges`)."""
+    q2 = np.asarray(q2, dtype=float)
+    return not bool(np.any(outside_q_ranges(np.column_stack([np.zeros_like(q2), q2]), spec.uncertainty.q[:1])))
 
 
 def q_in_box(spec: Spec, q: np.ndarray) -> list[bool]:
     """Per relative angle q2..qn (columns 1..n-1 of ``q`` (N, n)): every sample in its certified range."""
-    q = np.asarray(q, dtype=float)
-    return [_angle_in_range(lo, hi, q[:, k + 1]) for k, (lo, hi) in enumerate(spec.uncertainty.q)]
+    dist = outside_q_ranges(q, spec.uncertainty.q)
+    return [not bool(np.any(dist[:, k])) for k in range(dist.shape[1])]
 
 
 def in_certified_box(spec: Spec, case: Point | float, q: np.ndarray | None = None) -> bool:

@@ -30,7 +30,7 @@ from .closedloop import ClosedLoop, RunResult
 from .controllers import baseline_gains, control_law
 from .errors import SimError
 from .metrics import INU_READINGS, run_metrics, torque_floor
-from .trajectories import Reference, reference
+from .trajectories import Reference, q_range_excursions, reference
 
 __all__ = ["Setup", "Sweep", "prepare", "references", "run_sweep", "simulate_batch", "write_outputs", "NPZ_ARRAYS"]
 
@@ -137,7 +137,8 @@ def run_sweep(setup: Setup, on_run: Callable[[str], None] | None = None) -> Swee
     sweep = Sweep(setup)
     for tname, ref in setup.references.items():
         sweep.reference.append({"trajectory": tname, **{k: torque_floor(spec, setup.model, ref, reading=k)
-                                                        for k in INU_READINGS}})
+                                                        for k in INU_READINGS},
+                                "q_range_excursions": q_range_excursions(ref, spec.uncertainty)})
         for cname in setup.controllers:
             law = control_law(cname, spec, setup.model, ref, setup.gains, setup.baselines.get(tname))
             loop = ClosedLoop(spec, setup.model, ref, law)
