@@ -70,7 +70,7 @@ LAWS = {
 _GRID = 20001  # time samples for the maxima of the existence conditions
 MAX_VERTEX_PARAMETERS = 8
 """Up to this many uncertain parameters (2^8 = 256 vertices) max ‖τ_ref‖₂ over the box is taken at every vertex."""
-_REFINE = 8  # vertices (best on the grid first) whose time maximum is refined by the local search
+_REFINE = 8  # vertices (best on the grid) whose time maximum of ‖τ_ref‖ is refined by the local search
 
 
 @dataclass(frozen=True)
@@ -205,23 +205,30 @@ def baseline_gains(spec: Spec, model: Any, ref: Reference) -> dict[str, Any]:
     tau_o = tau_o.T                                   # (T, n)
     D = D.reshape(n, tt.size, p).transpose(1, 0, 2) if p else np.zeros((tt.size, n, 0))
 
-    def at(t: float) -> tuple[np.ndarray, np.ndarray]:
+    def box_max(t: float) -> np.ndarray:
+        """max over the box of |τ_ref,i(t)|, each i: |τ_o,i| + Σ_k Δθ_k |∂τ_ref,i/∂θ_k| (exact: τ_ref is affine)."""
         a, b = parts(t)
-        return np.asarray(a).ravel(), np.asarray(b).reshape(n, p)
+        return np.abs(np.asarray(a).ravel()) + np.abs(np.asarray(b).reshape(n, p)).sum(axis=1)
 
-    box_abs = np.abs(tau_o) + np.abs(D).sum(axis=2)  # (T, n): max over the box of |τ_ref,i| at each t
-    sup = [_max_over_time(lambda t, i=i: float((np.abs(at(t)[0]) + np.abs(at(t)[1]).sum(1))[i]), ref.tf,
-                          box_abs[:, i], tt) for i in range(n)]
+    def tau_at(t: float, v: np.ndarray) -> np.ndarray:
+        """τ_ref(t) at the vertex θ_o + Δθ∘v, v ∈ {-1, 1}^p."""
+        a, b = parts(t)
+        return np.asarray(a).ravel() + np.asarray(b).reshape(n, p) @ v
+
+    box_abs = np.abs(tau_o) + np.abs(D).sum(axis=2)  # (T, n): box_max on the grid
+    sup = [_max_over_time(lambda t, i=i: float(box_max(t)[i]), ref.tf, box_abs[:, i], tt) for i in range(n)]
     if p <= MAX_VERTEX_PARAMETERS:
         vertices = np.array(list(itertools.product((-1.0, 1.0), repeat=p)))  # (V, p)
-        grid_max = np.array([np.linalg.norm(tau_o + D @ v, axis=1).max() for v in vertices])
+        # ‖τ‖ at every vertex on the grid, 64 vertices at a time (memory T·n·64); the best few are refined in t
+        grid_max = np.concatenate([np.linalg.norm(tau_o[:, :, None] + D @ vertices[k:k + 64].T, axis=1).max(axis=0)
+                                   for k in range(0, vertices.shape[0], 64)])
         best = np.argsort(-grid_max)[:_REFINE]
-        norm_sup = max(_max_over_time(lambda t, v=vertices[k]: float(np.linalg.norm(at(t)[0] + at(t)[1] @ v)),
-                                      ref.tf, np.linalg.norm(tau_o + D @ vertices[k], axis=1), tt) for k in best)
+        norm_sup = max(_max_over_time(lambda t, v=vertices[k]: float(np.linalg.norm(tau_at(t, v))), ref.tf,
+                                      np.linalg.norm(tau_o + D @ vertices[k], axis=1), tt) for k in best)
         norm_method = f"maximum over the {vertices.shape[0]} vertices of the box"
     else:
-        norm_sup = _max_over_time(lambda t: float(np.linalg.norm(np.abs(at(t)[0]) + np.abs(at(t)[1]).sum(1))),
-                                  ref.tf, np.linalg.norm(box_abs, axis=1), tt)
+        norm_sup = _max_over_time(lambda t: float(np.linalg.norm(box_max(t))), ref.tf,
+                                  np.linalg.norm(box_abs, axis=1), tt)
         norm_method = (f"upper bound ||(max_box |tau_i|)_i||_2 ({p} uncertain parameters > "
                        f"{MAX_VERTEX_PARAMETERS}: 2^{p} vertices not enumerated)")
     sim = spec.simulation

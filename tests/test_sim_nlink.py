@@ -356,7 +356,9 @@ start = [1.0, 0.7]
     doc = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert doc["n_joints"] == 2 and doc["certificate_verdict"] is None
     assert doc["skipped"]["proposed"].startswith("not run: certificate undecided")
-    assert [r["name"] for r in doc["runs"]] == [f"{c}-circle-{k}" for c in ("componentwise", "vector")
-                                               for k in ("nominal", "low", "high")]
-    for run in doc["runs"]:  # started off the path: each |s_i| is reached in finite time, and it is reported
+    circle = [r for r in doc["runs"] if r["trajectory"] == "circle"]  # (the example's own references run too)
+    assert [r["name"] for r in circle] == [f"{c}-circle-{k}" for c in ("componentwise", "vector")
+                                          for k in ("nominal", "low", "high")]
+    assert {r["controller"] for r in doc["runs"]} == {"componentwise", "vector"}
+    for run in circle:  # started off the path: each |s_i| is reached in finite time, and it is reported
         assert run["reachability_checked"] > 0 and all(t is not None and t > 0 for t in run["reach_time"])
