@@ -3,7 +3,8 @@
 A point is the run's true arm: π = (m_1..m_n, I_1..I_n, m_p) and φ = (b_1..b_n, f_1..f_n) at physical values
 (:func:`verify.chain.parameter_names` order), each nominal·(1 + offset). Which points a spec runs:
 
-* ``[[simulation.case]]`` tables when the spec has any (offsets per parameter, omitted ones 0);
+* ``[[simulation.case]]`` tables when the spec has any (offsets per parameter, omitted ones 0; on the paper's arm
+  a case with equal mass offsets s also carries ``mass_scale`` = s);
 * else, for an arm of the paper's class (two point masses, masses the only uncertainty; ``simulation.mass_scale``):
   one case per s listed, every mass scaled by (1 + s), named by :func:`mass_tag` (p0, p27, m27), so that the
   paper's design keeps its 18 runs and their names;
@@ -112,9 +113,12 @@ def points(spec: Spec) -> list[Point]:
     """The parameter points a spec runs, in order (module docstring)."""
     n = spec.arm.n
     sim = spec.simulation
+    paper = paper_class_violation(spec) is None
     if sim.cases:
-        return [point_at(spec, c.name, [*c.mass, *c.inertia, c.payload, *c.friction]) for c in sim.cases]
-    if paper_class_violation(spec) is None:
+        # on the paper's arm a case that scales every mass alike is also a mass scale s (the paper's report key)
+        return [point_at(spec, c.name, [*c.mass, *c.inertia, c.payload, *c.friction],
+                         float(c.mass[0]) if paper and len(set(c.mass)) == 1 else None) for c in sim.cases]
+    if paper:
         nominal = np.asarray(spec.arm.masses, dtype=float)
         out = []
         for s in sim.mass_scale:

@@ -362,3 +362,14 @@ start = [1.0, 0.7]
     assert {r["controller"] for r in doc["runs"]} == {"componentwise", "vector"}
     for run in circle:  # started off the path: each |s_i| is reached in finite time, and it is reported
         assert run["reachability_checked"] > 0 and all(t is not None and t > 0 for t in run["reach_time"])
+
+
+def test_named_cases_on_the_paper_arm_replace_the_mass_scales():
+    spec = parse_spec(DEFAULT_TOML + '[[simulation.case]]\nname = "heavy"\nmass = [0.2, 0.2]\n'
+                      '[[simulation.case]]\nname = "tilted"\nmass = [0.2, -0.1]\n')
+    heavy, tilted = points(spec)
+    assert (heavy.name, heavy.mass_scale, tilted.mass_scale) == ("heavy", 0.2, None)
+    np.testing.assert_allclose(tilted.masses(), [12.0, 0.9], rtol=1e-15)
+    assert in_certified_box(spec, heavy) and in_certified_box(spec, tilted)
+    outside = parse_spec(DEFAULT_TOML + '[[simulation.case]]\nname = "x"\nmass = [0.3, 0.0]\n')
+    assert not in_certified_box(outside, points(outside)[0])
