@@ -15,8 +15,9 @@ The torque floor of a reference is INU of the exact inverse dynamics M(r) r̈ + 
 nominal parameters (:meth:`sim.Reference.torque`, adaptive composite Gauss-Legendre): what a perfect
 tracker would spend, the yardstick for every controller's INU.
 
-A run lies in the certified box (:func:`in_certified_box`) when its parameter point does (:mod:`sim.cases`) and
-every sample of its relative angles q2..qn lies in the certified ranges (up to whole turns).
+A run lies in the certified box (``in_certified_box`` of :func:`run_metrics`) when its parameter point does
+(:mod:`sim.cases`), every sample of its relative angles q2..qn lies in the certified ranges (up to whole turns), the
+disturbance stays within ``uncertainty.disturbance`` and there is no measurement noise (:func:`signals_in_box`).
 """
 
 from __future__ import annotations
@@ -35,8 +36,8 @@ from .errors import SimError
 from .trajectories import Reference, outside_q_ranges
 
 __all__ = ["INU_READINGS", "reach_times", "reachability", "peak_torque", "torque_floor", "in_certified_box",
-           "masses_in_box", "q2_in_box", "q_in_box", "parameters_in_box", "box_label", "case_point", "mass_tag",
-           "run_name", "run_metrics", "KEEP_VIOLATIONS",
+           "masses_in_box", "q2_in_box", "q_in_box", "parameters_in_box", "signals_in_box", "box_label", "case_point",
+           "mass_tag", "run_name", "run_metrics", "KEEP_VIOLATIONS",
            "total_variation", "high_frequency_share", "reachability_margin"]
 
 KEEP_VIOLATIONS = 10
@@ -225,8 +226,18 @@ def in_certified_box(spec: Spec, case: Point | float, q: np.ndarray | None = Non
     return q2_in_box(spec, q) if q.ndim == 1 else all(q_in_box(spec, q))
 
 
+def signals_in_box(spec: Spec) -> tuple[bool, bool]:
+    """(the spec's disturbance within the certified bound |d_i| ≤ ``uncertainty.disturbance``_i, no measurement
+    noise): the certificate's claims are for the true state and a bounded disturbance only."""
+    sim = spec.simulation
+    amplitude = np.abs(np.asarray(sim.disturbance_amplitude, dtype=float)) if sim.disturbance != "none" else 0.0
+    bounded = bool(np.all(amplitude <= np.asarray(spec.uncertainty.disturbance, dtype=float)))
+    return bounded, not any(v > 0 for v in (*sim.noise_q, *sim.noise_qdot))
+
+
 def box_label(entry: dict[str, Any]) -> str:
-    """"yes", or "no" with what left the certified box ("masses", "parameters", "q2".."qn"), for a metrics entry."""
+    """"yes", or "no" with what left the certified box ("masses", "parameters", "q2".."qn", "disturbance",
+    "noise"), for a metrics entry."""
     if entry["in_certified_box"]:
         return "yes"
     out = []
@@ -239,6 +250,8 @@ def box_label(entry: dict[str, Any]) -> str:
         out += [f"q{k + 2}" for k, ok in enumerate(qs) if not ok]
     elif entry.get("q2_in_box") is False:
         out.append("q2")
+    out += [name for name, key in (("disturbance", "disturbance_in_box"), ("noise", "noise_free"))
+            if entry.get(key) is False]
     return f"no ({', '.join(out)})" if out else "no"
 
 
@@ -266,6 +279,7 @@ def run_metrics(spec: Spec, result: RunResult, case: Point | float | None = None
     ctl = spec.controller
     reach = reachability(a["t"], a["s"], a["sdot"], ctl.eta, ctl.delta)
     q_ok = q_in_box(spec, a["q"])
+    bounded, noise_free = signals_in_box(spec)
     entry = {
         "name": run_name(result.controller, result.trajectory, pt),
         "controller": result.controller,
@@ -276,12 +290,15 @@ def run_metrics(spec: Spec, result: RunResult, case: Point | float | None = None
         entry["mass_scale"] = float(pt.mass_scale)
     entry.update({
         "masses": [float(v) for v in result.masses],
-        # the certificate covers the run only while its parameters and every relative angle stay in its box
-        "in_certified_box": parameters_in_box(spec, pt) and all(q_ok),
+        # the certificate covers the run only while its parameters and every relative angle stay in its box, the
+        # disturbance within its bound and the controller sees the true state
+        "in_certified_box": parameters_in_box(spec, pt) and all(q_ok) and bounded and noise_free,
         "masses_in_box": masses_in_box(spec, pt),
         "parameters_in_box": parameters_in_box(spec, pt),
         "q2_in_box": q_ok[0],
         "q_in_box": q_ok,
+        "disturbance_in_box": bounded,
+        "noise_free": noise_free,
         "INE": result.INE,
         "INU": result.INU,
         "INU_L2": result.INU_L2,

@@ -19,7 +19,7 @@ from test_chain_pinocchio import pinocchio_model
 from sim import ClosedLoop, SimError, control_law, prepare, reference, run_sweep, torque_floor, write_outputs
 from sim.cases import offsets_in_box, points
 from sim.controllers import MAX_VERTEX_PARAMETERS, baseline_gains, box_radii
-from sim.metrics import box_label, in_certified_box
+from sim.metrics import box_label, in_certified_box, run_metrics
 from verify.chain import ChainModel
 from verify.gains import gain_law
 from verify.model import ArmModel
@@ -373,3 +373,17 @@ def test_named_cases_on_the_paper_arm_replace_the_mass_scales():
     assert in_certified_box(spec, heavy) and in_certified_box(spec, tilted)
     outside = parse_spec(DEFAULT_TOML + '[[simulation.case]]\nname = "x"\nmass = [0.3, 0.0]\n')
     assert not in_certified_box(outside, points(outside)[0])
+
+
+def test_a_disturbance_beyond_its_bound_or_noise_leaves_the_certified_box():
+    """SPEC3's sine (amplitudes 0.4, 0.2, 0.1 ≤ the bound 0.5, 0.3, 0.1) is covered; more, or any noise, is not."""
+    model = ChainModel(SPEC3.arm)
+    point = points(SPEC3)[0]
+    for sim, covered, label in [({}, True, "yes"),
+                                ({"disturbance_amplitude": (0.4, 0.2, 0.2)}, False, "no (disturbance)"),
+                                ({"noise_q": (1e-6, 0.0, 0.0)}, False, "no (noise)")]:
+        spec = dataclasses.replace(SPEC3, simulation=dataclasses.replace(SPEC3.simulation, **sim))
+        law = control_law("componentwise", spec, model, REF3, None)
+        result = ClosedLoop(spec, model, REF3, law, horizon=0.05).simulate(point)
+        entry = run_metrics(spec, result)
+        assert (entry["in_certified_box"], box_label(entry)) == (covered, label)
