@@ -11,7 +11,9 @@ A point is the run's true arm: π = (m_1..m_n, I_1..I_n, m_p) and φ = (b_1..b_n
 * else ``nominal``, ``low`` and ``high``: every uncertain parameter at nominal, at the low and at the high end of
   its box. π enters M, N and g linearly and φ enters F linearly, so the two corners are where the model is lightest
   and heaviest (with the least and most friction): the cheapest choice that still exercises both ends of every
-  range. Other points (vertices, the paper's ±27 %) are named as cases.
+  range. Other points (the paper's ±27 %, any named point) are named as cases;
+* ``simulation.vertices = true`` adds every vertex of the box (at most 64, i.e. 6 uncertain parameters: a larger
+  box is refused by the spec, name its points as cases instead).
 
 A point lies in the certified parameter box when every offset is within the spec's relative uncertainty
 (|offset_k| ≤ c_k); a parameter whose nominal is 0 is 0 whatever its offset, so it is always inside.
@@ -19,14 +21,16 @@ A point lies in the certified parameter box when every offset is within the spec
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
 from verify.chain import parameter_names
-from verify.spec import Spec, paper_class_violation
+from verify.spec import Spec, paper_class_violation, uncertain_parameters
 
-__all__ = ["Point", "points", "point_at", "mass_tag", "point_from_masses", "friction_names", "offsets_in_box"]
+__all__ = ["Point", "points", "point_at", "vertices", "mass_tag", "point_from_masses", "friction_names",
+           "offsets_in_box"]
 
 
 def mass_tag(mass_scale: float) -> str:
@@ -110,7 +114,11 @@ def point_from_masses(spec: Spec, masses, name: str | None = None, mass_scale: f
 
 
 def points(spec: Spec) -> list[Point]:
-    """The parameter points a spec runs, in order (module docstring)."""
+    """The parameter points a spec runs, in order (module docstring), then the box vertices if asked for."""
+    return _named(spec) + (vertices(spec) if spec.simulation.vertices else [])
+
+
+def _named(spec: Spec) -> list[Point]:
     n = spec.arm.n
     sim = spec.simulation
     paper = paper_class_violation(spec) is None
@@ -131,3 +139,16 @@ def points(spec: Spec) -> list[Point]:
         return out
     c = _radii(spec)
     return [point_at(spec, "nominal", np.zeros_like(c)), point_at(spec, "low", -c), point_at(spec, "high", c)]
+
+
+def vertices(spec: Spec) -> list[Point]:
+    """Every vertex of the box over the uncertain parameters (:func:`verify.spec.uncertain_parameters`), named
+    ``vtx-`` + one letter per parameter (l: low end, h: high end)."""
+    c = _radii(spec)
+    active = uncertain_parameters(spec)
+    out = []
+    for signs in itertools.product((-1.0, 1.0), repeat=len(active)):
+        offsets = np.zeros_like(c)
+        offsets[active] = np.asarray(signs) * c[active]
+        out.append(point_at(spec, "vtx-" + "".join("h" if v > 0 else "l" for v in signs), offsets))
+    return out

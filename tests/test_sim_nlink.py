@@ -387,3 +387,22 @@ def test_a_disturbance_beyond_its_bound_or_noise_leaves_the_certified_box():
         result = ClosedLoop(spec, model, REF3, law, horizon=0.05).simulate(point)
         entry = run_metrics(spec, result)
         assert (entry["in_certified_box"], box_label(entry)) == (covered, label)
+
+
+def test_vertices_option_adds_every_box_vertex_and_is_capped():
+    spec = parse_spec(DEFAULT_TOML + "vertices = true\n")
+    pts = points(spec)
+    assert [p.name for p in pts] == ["p0", "p27", "m27", "vtx-ll", "vtx-lh", "vtx-hl", "vtx-hh"]
+    M, c = np.array([10.0, 1.0]), 0.27
+    np.testing.assert_allclose([p.masses() for p in pts[3:]], [M * (1 + c * np.array(s))
+                                                              for s in ((-1, -1), (-1, 1), (1, -1), (1, 1))])
+    assert all(offsets_in_box(spec, p.offsets) for p in pts[3:])
+    five = (ARM3.replace("friction = [0.2, 0.2, 0.2]\n", "").replace("payload = 0.2\n", "")
+            .replace("inertia = [0.1, 0.1, 0.1]", "inertia = [0.1, 0.1, 0.0]"))
+    six = parse_spec(five + "[simulation]\nvertices = true\n")
+    assert len(points(six)) == 3 + 2**5
+    # masses, inertias, payload and one friction offset per joint (b_i and f_i move together): 10 parameters
+    with pytest.raises(SpecError, match=r"^simulation.vertices = true: the box has 2\^10 vertices .* more than 64"):
+        parse_spec(ARM3 + "[simulation]\nvertices = true\n")
+    with pytest.raises(SpecError, match=r"^simulation.vertices = 1: expected true or false"):
+        parse_spec(DEFAULT_TOML + "vertices = 1\n")

@@ -32,6 +32,7 @@ __all__ = [
     "default_trajectories",
     "Simulation",
     "Case",
+    "uncertain_parameters",
     "Spec",
     "DEFAULT_TOML",
     "default_spec",
@@ -103,6 +104,7 @@ MAX_TONES = 8  # tones per joint of a sines reference
 GAIN = Range(1e-6, 1e9, "N·m")
 MAX_SAMPLES = 10**6  # output samples per run, tf / dt (the dt doc says 10^6)
 MAX_MASS_CASES = 100
+MAX_VERTEX_CASES = 64  # simulation.vertices: at most 2^6 box vertices
 MAX_TRAJECTORIES = 20
 MAX_NAME = 64
 
@@ -373,6 +375,11 @@ class Simulation:
         "arm of the paper's class, else nominal, low (every uncertain parameter at the low end of its box) and "
         "high (every one at the high end).", default=()
     )
+    vertices: bool = _doc(
+        f"Also run every vertex of the parameter box (each uncertain parameter at the low or high end), named "
+        f"vtx-<l|h per parameter>; refused when the box has more than {MAX_VERTEX_CASES} vertices (then name the "
+        "points as [[simulation.case]]).", default=False
+    )
     controllers: tuple[str, ...] = _doc("Controllers to run: proposed, componentwise, vector.",
                                         default=CONTROLLERS)
     rtol: float = _doc("CVODES relative tolerance.", Range(1e-14, 0.1), default=1e-8)
@@ -576,6 +583,10 @@ def _convert(path: str, annotation: str, value: Any, sane: Range | None = None) 
         return None
     if base in ("float", "int"):
         return _in_range(path, _number(path, value, integer=base == "int"), sane)
+    if base == "bool":
+        if not isinstance(value, bool):
+            raise SpecError(f"{path} = {_fmt(value)}: expected true or false")
+        return value
     if base == "str":
         if not isinstance(value, str):
             raise SpecError(f"{path} = {_fmt(value)}: expected a string")
@@ -725,6 +736,16 @@ def _validate_chain(spec: Spec) -> None:
                "(else M(q) is singular)")
 
 
+def uncertain_parameters(spec: Spec) -> list[int]:
+    """Indices, in the offset layout (mass (n), inertia (n), payload, friction (n)) of a simulation case, of the
+    parameters the box lets vary: relative uncertainty > 0 and a nominal value that is not 0."""
+    arm, unc = spec.arm, spec.uncertainty
+    nominal = [*arm.masses, *(k.inertia for k in arm.links), arm.payload.mass,
+               *(max(k.viscous, k.coulomb) for k in arm.links)]
+    rel = [*unc.mass, *unc.inertia, unc.payload, *unc.friction]
+    return [k for k, (v, c) in enumerate(zip(nominal, rel)) if v != 0 and c > 0]
+
+
 def _is_name(name: str) -> bool:
     """A name usable in file names: 1 to MAX_NAME ASCII letters, digits, '-' and '_'."""
     return 0 < len(name) <= MAX_NAME and name.replace("-", "").replace("_", "").isalnum() and name.isascii()
@@ -812,6 +833,11 @@ def _validate(spec: Spec) -> None:
                f"use 1 to {MAX_NAME} ASCII letters, digits, '-' and '_'")
         _check(case_names.index(c.name) == i, f"simulation.case[{i}].name", c.name,
                f"names must be unique (also simulation.case[{case_names.index(c.name)}])")
+    if sim.vertices:
+        p = uncertain_parameters(spec)
+        _check(2 ** len(p) <= MAX_VERTEX_CASES, "simulation.vertices", True,
+               f"the box has 2^{len(p)} vertices ({len(p)} uncertain parameters), more than {MAX_VERTEX_CASES}: name "
+               "the points to run as [[simulation.case]] tables")
     _check(len(sim.mass_scale) <= MAX_MASS_CASES, "simulation.mass_scale", len(sim.mass_scale),
            f"at most {MAX_MASS_CASES} mass cases")
     for i, c in enumerate(sim.controllers):
@@ -925,7 +951,7 @@ def spec_to_dict(spec: Spec) -> dict[str, Any]:
     return conv(spec)
 
 
-_LATER = ("cases", "coulomb_smoothing")  # Simulation fields added after designs were hashed
+_LATER = ("cases", "coulomb_smoothing", "vertices")  # Simulation fields added after designs were hashed
 
 
 def _compact(obj: Arm | Uncertainty, conv: Any) -> dict[str, Any]:
