@@ -481,8 +481,9 @@ class Spec:
             object.__setattr__(self, "uncertainty", dataclasses.replace(unc, **fill))
         # per-joint simulation settings and case offsets likewise (so the paper's design keeps its hash)
         sim = self.simulation
-        # (all zeros of another length, e.g. a design built from the paper's by replacing the arm, is the default)
-        fill = {k: (0.0,) * n for k in PER_JOINT_SIM if len(getattr(sim, k)) != n and not any(getattr(sim, k))}
+        # (the two-link default (0, 0) too: a design built from the paper's by replacing the arm keeps the default)
+        fill = {k: (0.0,) * n for k in PER_JOINT_SIM
+                if getattr(sim, k) in ((), (0.0, 0.0)) and len(getattr(sim, k)) != n}
         cases = tuple(dataclasses.replace(c, **{k: (0.0,) * n for k in ("mass", "inertia", "friction")
                                                  if getattr(c, k) == ()}) for c in sim.cases)
         if fill or cases != sim.cases:
