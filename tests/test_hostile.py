@@ -406,12 +406,22 @@ UNDECIDED_TOML = UNDECIDED_TOML.replace("[[trajectory]]", "[bounds]\nmax_boxes =
 
 @pytest.mark.slow
 @pytest.mark.parametrize("command", ["sim", "reports"])
-def test_undecided_certificate_gives_one_line_and_writes_nothing(tmp_path, command):
+def test_undecided_certificate_runs_the_baselines_and_writes_no_certificate(tmp_path, command):
+    """No finite bound within the budget is no certificate, not bad input: sim and reports run the baselines (the
+    proposed controller skipped with the reason), the report says UNDECIDED, and no certificate.json is written."""
     spec = tmp_path / "c1.toml"
     spec.write_text(UNDECIDED_TOML)
     out = tmp_path / "out"
-    _one_line(_run("-m", command, str(spec), "--out", str(out)), 1, "certificate undecided", "no finite upper bound")
-    assert not out.exists()
+    r = _run("-m", command, str(spec), "--out", str(out))
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr[-2000:]
+    metrics = json.loads(((out / "sim") if command == "reports" else out).joinpath("metrics.json").read_text())
+    assert "certificate undecided" in metrics["skipped"]["proposed"]
+    assert "no finite upper bound" in metrics["skipped"]["proposed"]
+    assert {m["controller"] for m in metrics["runs"]} == {"componentwise", "vector"}
+    assert not (out / "certificate.json").exists()
+    if command == "reports":
+        html = (out / "report.html").read_text(encoding="utf-8")
+        assert 'class="verdict undecided"' in html and "no finite upper bound" in html
 
 
 @pytest.mark.slow

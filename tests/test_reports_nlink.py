@@ -266,3 +266,23 @@ def test_references_outside_the_q_ranges_are_flagged(arm3):
                 assert listed[k][5] == num(w, 3)
         box = {row[3] for row in _table(arm3["content"], "tab-sim")["rows"] if row[0] == traj}
         assert box == {box_label(run)} and box_label(run).startswith("yes" if max(worst) <= 0 else "no ("), box
+
+
+def test_cli_without_a_certificate_reports_undecided_with_the_baselines(tmp_path):
+    """`python -m reports ARM.toml` for a 4-link arm whose bounds are not finite within the budget: exit 0, a report
+    that says UNDECIDED with the engine's reason and the baselines' runs, and no certificate.json."""
+    spec = tmp_path / "arm4.toml"
+    spec.write_text((ROOT / "examples/nlink/arm4.toml").read_text() + "\n[bounds]\nmax_boxes = 20\n")
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "reports", str(spec), "--out", str(out)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert "certificate undecided, none written" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (out / "certificate.json").exists()
+    metrics = json.loads((out / "sim" / "metrics.json").read_text())
+    assert metrics["n_joints"] == 4 and {m["controller"] for m in metrics["runs"]} == {"componentwise", "vector"}
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert 'class="verdict undecided"' in html and "not bounded on every box within max_boxes = 20" in html
+    assert "no certificate" in html
+    for run in metrics["runs"]:
+        assert all(num(v) in html for v in (run["INE"], run["INU"], *run["peak_torque"])), run["name"]
