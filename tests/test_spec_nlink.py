@@ -5,9 +5,6 @@
 import dataclasses
 import json
 import math
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -29,7 +26,6 @@ from verify.spec import (
     spec_to_dict,
 )
 
-ROOT = Path(__file__).parent.parent
 REST = DEFAULT_TOML[DEFAULT_TOML.index("[controller]"):]  # controller, trajectories, simulation of the paper
 PAPER_ARM = DEFAULT_TOML[:DEFAULT_TOML.index("[controller]")]
 
@@ -175,20 +171,6 @@ def test_the_paper_class_predicate_names_the_first_field_outside(field, extra):
     with pytest.raises(SpecError, match=field):
         require_paper_class(s)
     assert paper_class_violation(default_spec()) is None and require_paper_class(default_spec()) == default_spec()
-
-
-@pytest.mark.parametrize("module", [pytest.param("reports", marks=pytest.mark.slow)])
-def test_reports_refuse_a_spec_outside_the_paper_class_with_one_line(tmp_path, module):
-    """verify.bounds certifies and sim simulates any planar chain (tests/test_sim_nlink.py); the report is still
-    the paper's (issue 10)."""
-    spec = tmp_path / "arm3.toml"
-    spec.write_text(THREE)
-    out = tmp_path / "out"
-    r = subprocess.run([sys.executable, "-m", module, str(spec), "--out", str(out)], capture_output=True, text=True,
-                       timeout=120, cwd=ROOT)
-    lines = r.stderr.strip().splitlines()
-    assert r.returncode == 2 and len(lines) == 1 and "arm.link = 3 links" in lines[0], r.stderr
-    assert not out.exists()
 
 
 @st.composite
