@@ -39,10 +39,11 @@ from ..disturbance import noise_samples
 from ..errors import SimError
 from ..metrics import run_metrics
 from ..sweep import prepare
+from .fast import FastLoop
 
 __all__ = ["Dimension", "dimensions", "POINT_KEYS", "OBJECTIVES", "montecarlo_point", "vertex_point",
-           "unit_point", "disturbance_bound", "context", "build_loop", "warm", "run_batch", "simulate_point",
-           "objective_value"]
+           "unit_point", "disturbance_bound", "context", "build_loop", "fast_loop", "warm", "run_batch",
+           "simulate_point", "objective_value"]
 
 POINT_KEYS = ("mass_scale_1", "mass_scale_2", "disturbance_1", "disturbance_2", "noise_level", "offset_1",
               "offset_2")
@@ -123,6 +124,8 @@ def context(spec_dict: dict[str, Any], certificate: dict[str, Any] | None, contr
 
 _LOOPS: dict[str, tuple[Spec, ClosedLoop]] = {}
 """Per-process cache: the closed loop is built once per worker and reused by every batch."""
+_FAST: dict[str, FastLoop] = {}
+"""Per-process cache of the rows' lean, compiled evaluation (:mod:`sim.campaign.fast`) of each loop."""
 
 
 def build_loop(ctx: dict[str, Any]) -> tuple[Spec, ClosedLoop]:
@@ -140,20 +143,32 @@ def build_loop(ctx: dict[str, Any]) -> tuple[Spec, ClosedLoop]:
     return _LOOPS[key]
 
 
+def fast_loop(ctx: dict[str, Any]) -> FastLoop:
+    """The lean evaluation of the loop of ``ctx`` in this process (built, and compiled, on first use)."""
+    key = ctx["key"]
+    if key not in _FAST:
+        _FAST[key] = FastLoop(build_loop(ctx)[1])
+    return _FAST[key]
+
+
 def warm(ctx: dict[str, Any]) -> str:
-    """Build (and cache) the closed loop in this process; its name (for ``client.run`` on every worker)."""
-    return build_loop(ctx)[1].name
+    """Build (and cache) the closed loop and its lean evaluation in this process; its name (for ``client.run``
+    on every worker)."""
+    return fast_loop(ctx).loop.name
 
 
-def simulate_point(ctx: dict[str, Any], point: dict[str, Any]):
-    """The full run (:class:`sim.closedloop.RunResult`) at ``point``; used for the worst run's trajectory."""
+def simulate_point(ctx: dict[str, Any], point: dict[str, Any], *, lean: bool = False):
+    """The run (:class:`sim.closedloop.RunResult`) at ``point``: the full one (every array; the worst run's
+    trajectory), or with ``lean`` the rows' evaluation (:class:`~sim.campaign.fast.FastLoop`: same integration
+    and grid, only the arrays the metrics read)."""
     spec, loop = build_loop(ctx)
+    run = fast_loop(ctx).simulate if lean else loop.simulate
     sim = spec.simulation
     masses = np.asarray(spec.arm.masses) * (1.0 + np.array([point["mass_scale_1"], point["mass_scale_2"]]))
     noise = None
     if loop.noisy:
         noise = noise_samples(sim, loop.tgrid.size, seed=int(point["noise_seed"]), level=point["noise_level"])
-    return spec, loop, loop.simulate(masses, amplitude=[point["disturbance_1"], point["disturbance_2"]],
+    return spec, loop, run(masses, amplitude=[point["disturbance_1"], point["disturbance_2"]],
                                      disturbance_seed=int(point["disturbance_seed"]), noise=noise,
                                      offset=[point["offset_1"], point["offset_2"]])
 
@@ -179,7 +194,7 @@ def _row(ctx: dict[str, Any], point: dict[str, Any]) -> dict[str, Any]:
                            "mass_2": spec.arm.masses[1] * (1.0 + point["mass_scale_2"]), "error": ""}
     start = time.perf_counter()
     try:
-        _, _, result = simulate_point(ctx, point)
+        _, _, result = simulate_point(ctx, point, lean=True)
     except SimError as exc:
         row.update(_METRIC_NAN, error=str(exc), in_certified_box=False, seconds=time.perf_counter() - start)
         return row

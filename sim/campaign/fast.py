@@ -1,0 +1,140 @@
+"""A lean evaluation of one campaign run: the closed loop's own DAE, compiled, and only what a row needs.
+
+:meth:`sim.closedloop.ClosedLoop.simulate` returns every array of a run (q, q̇, e, s, ṡ, u, K, the end effector,
+the reference, the disturbance) as NumPy copies of CasADi matrices. A campaign row needs the quadratures (INE,
+INU) and, on the output grid, q (for the q2 range), s, ṡ and u (peak torque, total variation, chattering, the
+reachability margin, the reach times). Profiling a 200-run campaign (bench/campaign.py) put ~17 % of a run in
+NumPy -> CasADi -> NumPy conversions and ~25 % in evaluating the 12 output rows with CasADi's virtual machine.
+
+:class:`FastLoop` runs the same integrator problem — the loop's DAE (``loop._dae``), the same options and the
+same output grid, so every metric is the one :func:`sim.metrics.run_metrics` reads off the grid — with
+
+* the DAE's functions compiled to C by CasADi's JIT (``jit`` with the ``shell`` compiler, i.e. the system C
+  compiler at ``-O2``, no fast-math: IEEE arithmetic as in the virtual machine) when a compiler is available;
+* only the output rows s, ṡ, u evaluated on the grid, by a compiled, mapped function;
+* inputs and outputs exchanged through CasADi function buffers that read and write NumPy arrays in place.
+
+It returns a :class:`sim.closedloop.RunResult` whose ``arrays`` hold only t, q, q̇, s, ṡ and u (what
+:func:`~sim.metrics.run_metrics` reads); the worst run of a campaign is re-simulated with the full
+:meth:`~sim.closedloop.ClosedLoop.simulate` for its trajectory file.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+
+import casadi as ca
+import numpy as np
+
+from ..closedloop import _STATS, ClosedLoop, RunResult
+from ..errors import SimError
+
+__all__ = ["FastLoop", "jit_options"]
+
+ROWS = ("s", "sdot", "u")
+"""Output rows a campaign row needs besides the state (see the module docstring)."""
+
+
+def jit_options() -> dict | None:
+    """CasADi options that compile a function with the system C compiler, or None when there is none."""
+    if shutil.which("gcc") is None or not ca.Importer.has_plugin("shell"):
+        return None
+    # the JIT's temporary sources and libraries go to the temporary folder, not the working directory
+    return {"jit": True, "compiler": "shell", "jit_cleanup": True, "jit_temp_suffix": True,
+            "jit_options": {"compiler": "gcc", "flags": ["-O2"], "verbose": False,
+                            "directory": tempfile.gettempdir()}}
+
+
+class FastLoop:
+    """The run of :class:`~sim.closedloop.ClosedLoop` ``loop`` at a point, computed leanly (module docstring).
+
+    Parameters
+    ----------
+    loop : the closed loop (its DAE, integrator options, output grid, reference and disturbance are reused).
+    compile : compile the functions to C (default: when a C compiler is found; else CasADi's virtual machine).
+    """
+
+    def __init__(self, loop: ClosedLoop, compile: bool | None = None):
+        self.loop = loop
+        jit = jit_options() if compile is not False else None
+        if compile and jit is None:
+            raise SimError("FastLoop(compile=True): no C compiler (gcc) for CasADi's JIT")
+        self.compiled = jit is not None
+        jit = jit or {}
+        n, nx = loop.tgrid.size, loop.x0.size
+        self.nq = nx // 2
+        self.integrator = ca.integrator(loop._fname + "_campaign", "cvodes", loop._dae, 0.0, loop.tgrid,
+                                        {**loop._opts, **jit})
+        # the output rows of ROWS, cut from the loop's stacked output (its names and their row counts)
+        # every named output has one row per joint but the end effector, which takes the remaining rows
+        total = loop.outputs.size_out(0)[0]
+        sizes = {k: self.nq for k in loop._output_names if k != "ee"}
+        sizes["ee"] = total - sum(sizes.values())
+        offsets, at = {}, 0
+        for k in loop._output_names:
+            offsets[k], at = at, at + sizes.get(k, 0)
+        pick = np.concatenate([np.arange(offsets[k], offsets[k] + sizes[k]) for k in ROWS]).tolist()
+        args = loop.outputs.sx_in()
+        rows = ca.Function("campaign_rows", args, [loop.outputs.call(args)[0][pick, :]], jit)
+        self._rows = rows.map(n)
+        self._sizes = [sizes[k] for k in ROWS]
+        refs = loop._reference
+        # CasADi is column-major: a (rows, n) matrix is the C-ordered (n, rows) array
+        self._ref = [np.ascontiguousarray(refs[k], dtype=float) for k in ("r", "rdot", "rddot")]
+        self._X = np.zeros((n, nx))
+        self._Q = np.zeros((n, self.integrator.size_out("qf")[0]))
+        self._Y = np.zeros((n, len(pick)))
+        self._x0 = np.zeros(nx)
+        self._p = np.zeros(self.integrator.size_in("p")[0])
+        self._m = np.zeros((n, loop.outputs.size_in(1)[0]))
+        self._d = np.zeros((n, loop.outputs.size_in(5)[0]))
+        self._noise = np.zeros((n, loop.outputs.size_in(6)[0]))
+        # buffers: the integrator reads x0, p and writes xf, qf; the rows read the grid arrays and write Y
+        self._ibuf, self._integrate = self.integrator.buffer()
+        i_in, i_out = self.integrator.name_in(), self.integrator.name_out()
+        self._ibuf.set_arg(i_in.index("x0"), memoryview(self._x0))
+        self._ibuf.set_arg(i_in.index("p"), memoryview(self._p))
+        self._ibuf.set_res(i_out.index("xf"), memoryview(self._X))
+        self._ibuf.set_res(i_out.index("qf"), memoryview(self._Q))
+        self._obuf, self._evaluate = self._rows.buffer()
+        for i, a in enumerate((self._X, self._m, *self._ref, self._d, self._noise)):
+            self._obuf.set_arg(i, memoryview(a))
+        self._obuf.set_res(0, memoryview(self._Y))
+
+    def simulate(self, masses, *, amplitude=None, disturbance_seed: int | None = None,
+                 noise: np.ndarray | None = None, offset=None) -> RunResult:
+        """The run of :meth:`ClosedLoop.simulate` with the same arguments; ``arrays`` = t, q, qdot, s, sdot, u."""
+        loop = self.loop
+        masses = np.asarray(masses, dtype=float).reshape(-1)
+        p = loop.parameters(masses, amplitude=amplitude, disturbance_seed=disturbance_seed, noise=noise)
+        self._p[:] = p
+        self._x0[:] = loop.x0
+        if offset is not None:
+            self._x0[:self.nq] += np.asarray(offset, dtype=float).reshape(self.nq)
+        try:
+            self._integrate()
+            ok = bool(np.all(np.isfinite(self._X)) and np.all(np.isfinite(self._Q)))
+        except RuntimeError:
+            ok = False
+        if not ok:
+            # the reference integrator names the failure (time, CVODES flag) in the loop's own words
+            where = f"{loop.name} with masses {masses.tolist()}"
+            loop._call(loop.integrator, p, where, self._x0.copy())
+            raise SimError(f"integrator failed for {where} (compiled campaign integrator)")
+        nd = loop.disturbance.n_params
+        self._m[:] = masses[None, :]
+        self._d[:] = loop.disturbance.evaluate(loop.tgrid, p[2:2 + nd])
+        self._noise[:] = p[2 + nd:].reshape(-1, 4) if loop.noisy else 0.0
+        self._evaluate()
+        X, Q, Y = self._X, self._Q, self._Y
+        arrays = {"t": loop.tgrid, "q": X[:, :self.nq].copy(), "qdot": X[:, self.nq:].copy()}
+        at = 0
+        for k, size in zip(ROWS, self._sizes, strict=True):
+            arrays[k] = Y[:, at:at + size].copy()
+            at += size
+        stats = self._ibuf.stats()
+        return RunResult(loop.law.name, loop.ref.trajectory.name, masses, arrays,
+                         INE=float(Q[-1, 0]), INU=float(Q[-1, 1]), INU_L2=math.sqrt(float(Q[-1, 2])),
+                         stats={k: int(stats[k]) for k in _STATS if k in stats})

@@ -1,0 +1,49 @@
+"""The campaign's lean run evaluation (sim/campaign/fast.py) against the closed loop's full run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.campaign.fast import FastLoop, jit_options
+from sim.campaign.runs import build_loop, context
+from sim.closedloop import ClosedLoop
+from sim.metrics import run_metrics
+from tests.test_campaign import SHORT
+from verify.spec import parse_spec, spec_to_dict
+
+# every input the lean path handles: masses, a random disturbance, measurement noise, an initial offset
+NOISY = SHORT + "noise_q = [0.001, 0.002]\nnoise_qdot = [0.01, 0.0]\n"
+
+
+@pytest.fixture(scope="module")
+def loop():
+    spec = parse_spec(NOISY)
+    _, base = build_loop(context(spec_to_dict(spec), None, "componentwise", "circle"))
+    # a 0.1 s horizon: the noise parameters (4 per grid point) make a run's right-hand side costly
+    return spec, ClosedLoop(spec, base.model, base.ref, base.law, horizon=0.1)
+
+
+@pytest.mark.parametrize("compile", [False] + ([True] if jit_options() else []))
+def test_lean_run_is_the_full_run(loop, compile):
+    """Same integration on the same grid: every array the metrics read and every metric agree with
+    ClosedLoop.simulate (the uncompiled reference path) to rounding."""
+    spec, full_loop = loop
+    fast = FastLoop(full_loop, compile=compile)
+    assert fast.compiled == compile
+    rng = np.random.default_rng(1)
+    for _ in range(2):
+        kw = {"amplitude": rng.uniform(-1, 1, 2) * [2.0, 0.5], "disturbance_seed": int(rng.integers(1000)),
+              "noise": rng.standard_normal((full_loop.tgrid.size, 4)) * [0.001, 0.002, 0.01, 0.0],
+              "offset": [rng.uniform(-0.02, 0.02), 0.0]}
+        masses = np.asarray(spec.arm.masses) * (1 + rng.uniform(-0.27, 0.27, 2))
+        a, b = full_loop.simulate(masses, **kw), fast.simulate(masses, **kw)
+        assert set(b.arrays) == {"t", "q", "qdot", "s", "sdot", "u"}
+        for k in b.arrays:
+            np.testing.assert_allclose(b.arrays[k], a.arrays[k], rtol=1e-12, atol=1e-12, err_msg=k)
+        assert b.INE == pytest.approx(a.INE, rel=1e-12) and b.INU == pytest.approx(a.INU, rel=1e-12)
+        assert b.stats["nsteps"] == a.stats["nsteps"] > 0
+        ma, mb = run_metrics(spec, a, 0.1), run_metrics(spec, b, 0.1)
+        for k in ("INE", "INU", "peak_torque", "total_variation", "chattering", "reachability_margin",
+                  "reach_time", "reachability_violations", "q2_in_box"):
+            assert mb[k] == pytest.approx(ma[k], rel=1e-9, abs=1e-12), k
