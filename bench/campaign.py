@@ -19,10 +19,14 @@ import argparse
 import json
 import math
 import multiprocessing
+import os
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -56,6 +60,8 @@ def main() -> int:
     ap.add_argument("--mc", type=int, default=10000)
     ap.add_argument("--overhead", type=int, default=2000)
     ap.add_argument("--falsify", type=int, default=200)
+    ap.add_argument("--cpu-runs", type=int, default=100, help="runs timed in-process for the CPU cost of a run")
+    ap.add_argument("--skip", nargs="*", default=(), choices=("overhead", "falsify", "montecarlo"))
     args = ap.parse_args()
     out = Path(args.out or tempfile.mkdtemp(prefix="bench-campaign-"))
     spec = default_spec()
@@ -67,45 +73,71 @@ def main() -> int:
         print("computing the certificate (not timed) ...", flush=True)
         cert = verify.certify(spec, with_max_uncertainty=False)
     ctx = context(spec_to_dict(spec), cert, "proposed", spec.trajectory[0].name)
-    figures: dict = {"workers": args.workers, "formulation": spec.controller.formulation}
+    figures: dict = {"workers": args.workers, "formulation": spec.controller.formulation,
+                     "load_average_start": os.getloadavg()}
+    # CPU time of a run in this process: with the wall time of a campaign it tells load from work
+    dims = _campaign(spec, cert, out / "cpu", "montecarlo", 1).dims
+    sample = [montecarlo_point(spec, dims, 99, i) for i in range(args.cpu_runs)]
+    run_batch(ctx, [0], sample[:1])  # builds and compiles the loop
+    c0 = time.process_time()
+    run_batch(ctx, list(range(args.cpu_runs)), sample)
+    cpu = (time.process_time() - c0) / args.cpu_runs
+    figures["cpu_s_per_run"] = cpu
+    print(f"a run costs {cpu * 1e3:.1f} ms of CPU in one process; an idle machine would do 10 000 runs in "
+          f"~{10000 * cpu / args.workers:.0f} s on {args.workers} workers (+ startup)", flush=True)
+    t0 = time.perf_counter()
     with DaskEngine(args.workers) as engine:
-        engine.client.run(warm, ctx)  # warm-up: the closed loop in every worker
+        engine.client.run(warm, ctx)  # warm-up: the closed loop (and its compiled evaluation) in every worker
+        figures["startup_s"] = time.perf_counter() - t0
+        print(f"cluster of {args.workers} and warm-up: {figures['startup_s']:.1f} s (load "
+              f"{os.getloadavg()[0]:.1f})", flush=True)
 
-        c = _campaign(spec, cert, out / "overhead-dask", "montecarlo", args.overhead)
-        t_dask, mc2k = _timed(c, engine)
-        batch = max(1, min(25, math.ceil(args.overhead / (4 * args.workers))))
-        points = [montecarlo_point(spec, c.dims, 0, i) for i in range(args.overhead)]
-        work = [(ctx, r, p) for r, p in batches_of(list(range(args.overhead)), points, batch)]
-        with multiprocessing.get_context("spawn").Pool(args.workers, initializer=warm,
-                                                       initargs=(ctx,)) as pool:
-            pool.map(_pool_batch, work[:args.workers], chunksize=1)  # warm-up every process
-            t0 = time.perf_counter()
-            rows = [r for part in pool.imap_unordered(_pool_batch, work, chunksize=1) for r in part]
-            t_pool = time.perf_counter() - t0
-        assert len(rows) == args.overhead
-        figures["overhead"] = {"runs": args.overhead, "dask_s": t_dask, "pool_s": t_pool,
-                               "dask_over_pool": t_dask / t_pool - 1.0, "runs_per_task": batch}
-        print(f"overhead: {args.overhead} runs, Dask {t_dask:.1f} s vs pool {t_pool:.1f} s "
-              f"-> {100 * (t_dask / t_pool - 1):+.1f} % (target <= 10 %)", flush=True)
+        mc2k = None
+        if "overhead" not in args.skip:
+            c = _campaign(spec, cert, out / "overhead-dask", "montecarlo", args.overhead)
+            t_dask, mc2k = _timed(c, engine)
+            batch = max(1, min(25, math.ceil(args.overhead / (4 * args.workers))))
+            points = [montecarlo_point(spec, c.dims, 0, i) for i in range(args.overhead)]
+            work = [(ctx, r, p) for r, p in batches_of(list(range(args.overhead)), points, batch)]
+            with multiprocessing.get_context("spawn").Pool(args.workers, initializer=warm,
+                                                           initargs=(ctx,)) as pool:
+                pool.map(_pool_batch, work[:args.workers], chunksize=1)  # warm-up every process
+                t0 = time.perf_counter()
+                rows = [r for part in pool.imap_unordered(_pool_batch, work, chunksize=1) for r in part]
+                t_pool = time.perf_counter() - t0
+            assert len(rows) == args.overhead
+            figures["overhead"] = {"runs": args.overhead, "dask_s": t_dask, "pool_s": t_pool,
+                                   "dask_over_pool": t_dask / t_pool - 1.0, "runs_per_task": batch}
+            print(f"overhead: {args.overhead} runs, Dask {t_dask:.1f} s vs pool {t_pool:.1f} s "
+                  f"-> {100 * (t_dask / t_pool - 1):+.1f} % (target <= 10 %)", flush=True)
 
-        t_f, fal = _timed(_campaign(spec, cert, out / "falsify", "falsify", args.falsify), engine)
-        t_v, ver = _timed(_campaign(spec, cert, out / "vertices", "vertices", None), engine)
-        figures["falsify"] = {"runs": args.falsify, "seconds": t_f, "worst_INE": fal["worst"]["value"],
-                              "worst_parameters": fal["worst"]["parameters"], "progress": fal["progress"],
-                              "vertices": ver["runs"], "vertices_worst_INE": ver["worst"]["value"],
-                              "vertices_worst_parameters": ver["worst"]["parameters"],
-                              "montecarlo_runs": mc2k["runs"], "montecarlo_worst_INE": mc2k["worst"]["value"],
-                              "montecarlo_worst_parameters": mc2k["worst"]["parameters"]}
-        print(f"falsify INE: {fal['worst']['value']:.6g} within {args.falsify} runs ({t_f:.1f} s); worst vertex "
-              f"{ver['worst']['value']:.6g} of {ver['runs']}; worst of {mc2k['runs']} Monte Carlo "
-              f"{mc2k['worst']['value']:.6g}", flush=True)
+        if "falsify" not in args.skip:
+            t_f, fal = _timed(_campaign(spec, cert, out / "falsify", "falsify", args.falsify), engine)
+            t_v, ver = _timed(_campaign(spec, cert, out / "vertices", "vertices", None), engine)
+            figures["falsify"] = {"runs": args.falsify, "seconds": t_f, "worst_INE": fal["worst"]["value"],
+                                  "worst_parameters": fal["worst"]["parameters"], "progress": fal["progress"],
+                                  "vertices": ver["runs"], "vertices_worst_INE": ver["worst"]["value"],
+                                  "vertices_worst_parameters": ver["worst"]["parameters"],
+                                  "montecarlo_runs": mc2k and mc2k["runs"],
+                                  "montecarlo_worst_INE": mc2k and mc2k["worst"]["value"],
+                                  "montecarlo_worst_parameters": mc2k and mc2k["worst"]["parameters"]}
+            print(f"falsify INE: {fal['worst']['value']:.6g} within {args.falsify} runs ({t_f:.1f} s); worst vertex "
+                  f"{ver['worst']['value']:.6g} of {ver['runs']}" + ("" if mc2k is None else
+                  f"; worst of {mc2k['runs']} Monte Carlo {mc2k['worst']['value']:.6g}"), flush=True)
 
-        t_mc, mc = _timed(_campaign(spec, cert, out / "montecarlo", "montecarlo", args.mc), engine)
-        figures["montecarlo"] = {"runs": args.mc, "seconds": t_mc, "runs_per_second": args.mc / t_mc,
-                                 "worst_INE": mc["worst"]["value"], "statistics": mc["statistics"],
-                                 "violations": mc["violations"]["count"]}
-        print(f"montecarlo: {args.mc} runs in {t_mc:.1f} s = {args.mc / t_mc:.1f} runs/s on {args.workers} "
-              f"workers (target < 120 s)", flush=True)
+        if "montecarlo" not in args.skip:
+            t_mc, mc = _timed(_campaign(spec, cert, out / "montecarlo", "montecarlo", args.mc), engine)
+            seconds = [r["seconds"] for r in pq.read_table(out / "montecarlo" / "runs.parquet").to_pylist()]
+            figures["montecarlo"] = {"runs": args.mc, "seconds": t_mc, "runs_per_second": args.mc / t_mc,
+                                     "seconds_per_run_in_worker": {"median": float(np.median(seconds)),
+                                                                   "mean": float(np.mean(seconds))},
+                                     "load_average_end": os.getloadavg(),
+                                     "worst_INE": mc["worst"]["value"], "statistics": mc["statistics"],
+                                     "violations": mc["violations"]["count"]}
+            print(f"montecarlo: {args.mc} runs in {t_mc:.1f} s = {args.mc / t_mc:.1f} runs/s on {args.workers} "
+                  f"workers (target < 120 s); a run takes {np.median(seconds) * 1e3:.1f} ms (median) in a worker, "
+                  f"i.e. {args.mc * np.median(seconds) / args.workers:.1f} s of work per worker; load "
+                  f"{os.getloadavg()[0]:.1f}", flush=True)
     (out / "bench.json").write_text(json.dumps(figures, indent=1) + "\n")
     print(f"figures in {out / 'bench.json'}")
     return 0

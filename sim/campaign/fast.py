@@ -11,7 +11,7 @@ same output grid, so every metric is the one :func:`sim.metrics.run_metrics` rea
 
 * the DAE's functions compiled to C by CasADi's JIT (``jit`` with the ``shell`` compiler, i.e. the system C
   compiler at ``-O2``, no fast-math: IEEE arithmetic as in the virtual machine) when a compiler is available;
-* only the output rows s, ṡ, u evaluated on the grid, by a compiled, mapped function;
+* only the output rows s, ṡ, u evaluated on the grid, by one compiled function that loops over the grid;
 * inputs and outputs exchanged through CasADi function buffers that read and write NumPy arrays in place.
 
 It returns a :class:`sim.closedloop.RunResult` whose ``arrays`` hold only t, q, q̇, s, ṡ and u (what
@@ -77,8 +77,11 @@ class FastLoop:
             offsets[k], at = at, at + sizes.get(k, 0)
         pick = np.concatenate([np.arange(offsets[k], offsets[k] + sizes[k]) for k in ROWS]).tolist()
         args = loop.outputs.sx_in()
-        rows = ca.Function("campaign_rows", args, [loop.outputs.call(args)[0][pick, :]], jit)
-        self._rows = rows.map(n)
+        rows = ca.Function("campaign_rows", args, [loop.outputs.call(args)[0][pick, :]])
+        # the map over the grid is compiled as a whole: a C loop, not one generic call per grid point (÷ 2.5)
+        mapped = rows.map(n)
+        grid_args = mapped.mx_in()
+        self._rows = ca.Function("campaign_rows_on_grid", grid_args, mapped.call(grid_args), jit)
         self._sizes = [sizes[k] for k in ROWS]
         refs = loop._reference
         # CasADi is column-major: a (rows, n) matrix is the C-ordered (n, rows) array
