@@ -107,7 +107,7 @@ def main() -> int:
     args = ap.parse_args()
     from distributed import Client, LocalCluster
 
-    from verify.check import ray_directions
+    from verify.certificate import ray_directions
     from verify.margin import scaling_margin
     from verify.maxunc import SearchSettings
 
