@@ -61,6 +61,7 @@ def main() -> int:
     ap.add_argument("--overhead", type=int, default=2000)
     ap.add_argument("--falsify", type=int, default=200)
     ap.add_argument("--cpu-runs", type=int, default=100, help="runs timed in-process for the CPU cost of a run")
+    ap.add_argument("--repeat", type=int, default=2, help="rounds of the overhead timing")
     ap.add_argument("--skip", nargs="*", default=(), choices=("overhead", "falsify", "montecarlo"))
     args = ap.parse_args()
     out = Path(args.out or tempfile.mkdtemp(prefix="bench-campaign-"))
@@ -94,22 +95,40 @@ def main() -> int:
 
         mc2k = None
         if "overhead" not in args.skip:
-            c = _campaign(spec, cert, out / "overhead-dask", "montecarlo", args.overhead)
-            t_dask, mc2k = _timed(c, engine)
+            # under a shared machine's changing load one timing proves little: --repeat rounds, each timing the
+            # pool, the whole campaign on Dask (store, summary, worst run) and Dask's map alone; minima compared
             batch = max(1, min(25, math.ceil(args.overhead / (4 * args.workers))))
-            points = [montecarlo_point(spec, c.dims, 0, i) for i in range(args.overhead)]
-            work = [(ctx, r, p) for r, p in batches_of(list(range(args.overhead)), points, batch)]
+            dims = _campaign(spec, cert, out / "cpu", "montecarlo", 1).dims
+            points = [montecarlo_point(spec, dims, 0, i) for i in range(args.overhead)]
+            batches = batches_of(list(range(args.overhead)), points, batch)
+            work = [(ctx, r, p) for r, p in batches]
+            times: dict[str, list[float]] = {"pool": [], "dask_campaign": [], "dask_map": []}
             with multiprocessing.get_context("spawn").Pool(args.workers, initializer=warm,
                                                            initargs=(ctx,)) as pool:
                 pool.map(_pool_batch, work[:args.workers], chunksize=1)  # warm-up every process
-                t0 = time.perf_counter()
-                rows = [r for part in pool.imap_unordered(_pool_batch, work, chunksize=1) for r in part]
-                t_pool = time.perf_counter() - t0
-            assert len(rows) == args.overhead
-            figures["overhead"] = {"runs": args.overhead, "dask_s": t_dask, "pool_s": t_pool,
-                                   "dask_over_pool": t_dask / t_pool - 1.0, "runs_per_task": batch}
-            print(f"overhead: {args.overhead} runs, Dask {t_dask:.1f} s vs pool {t_pool:.1f} s "
-                  f"-> {100 * (t_dask / t_pool - 1):+.1f} % (target <= 10 %)", flush=True)
+                for k in range(args.repeat):
+                    t0 = time.perf_counter()
+                    rows = [r for part in pool.imap_unordered(_pool_batch, work, chunksize=1) for r in part]
+                    times["pool"].append(time.perf_counter() - t0)
+                    assert len(rows) == args.overhead
+                    c = _campaign(spec, cert, out / f"overhead-dask-{k}", "montecarlo", args.overhead)
+                    t_dask, mc2k = _timed(c, engine)
+                    times["dask_campaign"].append(t_dask)
+                    t0 = time.perf_counter()
+                    rows = [r for part in engine.map(ctx, batches) for r in part]
+                    times["dask_map"].append(time.perf_counter() - t0)
+                    assert sorted(r["run"] for r in rows) == list(range(args.overhead))
+                    print(f"  round {k + 1}: pool {times['pool'][-1]:.1f} s, Dask campaign "
+                          f"{times['dask_campaign'][-1]:.1f} s, Dask map {times['dask_map'][-1]:.1f} s (load "
+                          f"{os.getloadavg()[0]:.1f})", flush=True)
+            best = {k: min(v) for k, v in times.items()}
+            figures["overhead"] = {"runs": args.overhead, "runs_per_task": batch, "times_s": times,
+                                   "dask_campaign_over_pool": best["dask_campaign"] / best["pool"] - 1.0,
+                                   "dask_map_over_pool": best["dask_map"] / best["pool"] - 1.0}
+            print(f"overhead: {args.overhead} runs, best of {args.repeat}: pool {best['pool']:.1f} s, Dask campaign "
+                  f"{best['dask_campaign']:.1f} s ({100 * (best['dask_campaign'] / best['pool'] - 1):+.1f} %), Dask "
+                  f"map alone {best['dask_map']:.1f} s ({100 * (best['dask_map'] / best['pool'] - 1):+.1f} %) "
+                  f"(target <= 10 %)", flush=True)
 
         if "falsify" not in args.skip:
             t_f, fal = _timed(_campaign(spec, cert, out / "falsify", "falsify", args.falsify), engine)

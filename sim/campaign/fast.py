@@ -106,12 +106,14 @@ class FastLoop:
             self._obuf.set_arg(i, memoryview(a))
         self._obuf.set_res(0, memoryview(self._Y))
 
-    def simulate(self, masses, *, amplitude=None, disturbance_seed: int | None = None,
+    def simulate(self, point, *, amplitude=None, disturbance_seed: int | None = None,
                  noise: np.ndarray | None = None, offset=None) -> RunResult:
         """The run of :meth:`ClosedLoop.simulate` with the same arguments; ``arrays`` = t, q, qdot, s, sdot, u."""
         loop = self.loop
-        masses = np.asarray(masses, dtype=float).reshape(-1)
-        p = loop.parameters(masses, amplitude=amplitude, disturbance_seed=disturbance_seed, noise=noise)
+        p = loop.parameters(point, amplitude=amplitude, disturbance_seed=disturbance_seed, noise=noise)
+        # the integrator parameter is (model parameters, disturbance parameters, noise samples): the outputs take
+        # the first part as their second input
+        th, nd = self._m.shape[1], loop.disturbance.n_params
         self._p[:] = p
         self._x0[:] = loop.x0
         if offset is not None:
@@ -123,13 +125,12 @@ class FastLoop:
             ok = False
         if not ok:
             # the reference integrator names the failure (time, CVODES flag) in the loop's own words
-            where = f"{loop.name} with masses {masses.tolist()}"
+            where = f"{loop.name} at parameters {np.round(p[:th], 12).tolist()}"
             loop._call(loop.integrator, p, where, self._x0.copy())
             raise SimError(f"integrator failed for {where} (compiled campaign integrator)")
-        nd = loop.disturbance.n_params
-        self._m[:] = masses[None, :]
-        self._d[:] = loop.disturbance.evaluate(loop.tgrid, p[2:2 + nd])
-        self._noise[:] = p[2 + nd:].reshape(-1, 4) if loop.noisy else 0.0
+        self._m[:] = p[None, :th]
+        self._d[:] = loop.disturbance.evaluate(loop.tgrid, p[th:th + nd])
+        self._noise[:] = p[th + nd:].reshape(self._noise.shape) if loop.noisy else 0.0
         self._evaluate()
         X, Q, Y = self._X, self._Q, self._Y
         arrays = {"t": loop.tgrid, "q": X[:, :self.nq].copy(), "qdot": X[:, self.nq:].copy()}
@@ -138,6 +139,8 @@ class FastLoop:
             arrays[k] = Y[:, at:at + size].copy()
             at += size
         stats = self._ibuf.stats()
+        extra = {"point": loop.point(point)} if hasattr(loop, "point") else {}
+        masses = extra["point"].masses().copy() if extra else np.asarray(point, dtype=float).reshape(-1)
         return RunResult(loop.law.name, loop.ref.trajectory.name, masses, arrays,
                          INE=float(Q[-1, 0]), INU=float(Q[-1, 1]), INU_L2=math.sqrt(float(Q[-1, 2])),
-                         stats={k: int(stats[k]) for k in _STATS if k in stats})
+                         stats={k: int(stats[k]) for k in _STATS if k in stats}, **extra)
