@@ -3,14 +3,19 @@
 The paper's design (default spec, ``proposed`` on the circle, the spec's formulation), on an embedded
 ``LocalCluster`` with ``--workers`` workers (default 2, this machine's cores):
 
+0. the CPU time of one run in this process (``--cpu-runs`` runs): with the wall times below it separates the
+   machine's load from the work (an idle machine would do N runs in about N × that / workers);
 1. ``--mc`` Monte Carlo runs (default 10 000) over the certified mass box (target: < 2 min on 2 cores);
-2. Dask overhead: the same ``--overhead`` runs (default 2 000) through ``run_campaign`` on Dask (store included)
-   against a ``multiprocessing`` pool of as many processes running the same batches with nothing else (target:
-   Dask ≤ 10 % slower); both warmed up (closed loop built in every process) before the clock starts;
+2. Dask overhead on ``--overhead`` runs (default 2 000): a ``multiprocessing`` pool of as many processes running
+   the same batches with nothing else, against the whole campaign on Dask (store, summary, worst run re-simulated)
+   and against Dask's map of the same batches alone (target: ≤ 10 %); all warmed up (closed loop built and
+   compiled in every process) before the clock starts, ``--repeat`` interleaved rounds, minima compared (the
+   machine is shared: a single timing mostly measures the neighbours);
 3. falsification of INE within ``--falsify`` runs (default 200) against the worst of the box's vertices and of the
    2 000 Monte Carlo runs of step 2.
 
 Every campaign writes into a fresh folder under ``--out`` (default: a temporary folder); nothing is reused.
+The load average is printed with each figure and kept in ``bench.json``.
 """
 
 from __future__ import annotations
