@@ -102,6 +102,9 @@ def main() -> int:
     ap.add_argument("--formulation", default="product")
     ap.add_argument("--nlink", default=str(Path(__file__).resolve().parent.parent / "examples/nlink/arm3.toml"))
     ap.add_argument("--margin-tol", type=float, default=0.05)
+    ap.add_argument("--pair", nargs="*", type=float, default=None, metavar="SCALE",
+                    help="instead of the whole margin search: these probes in sequence in-process, then all at "
+                         "once on Dask (one round of the k-section)")
     ap.add_argument("--skip", nargs="*", default=(), choices=("rays", "margin"))
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
@@ -136,7 +139,27 @@ def main() -> int:
             print(f"frontier rays ({len(directions)}, {f}): in-process {t_seq:.1f} s ({calls} branch-and-bound "
                   f"calls, shared oracle) vs Dask {t_par:.1f} s ({sum(p[2] for p in par)} calls, one oracle per "
                   f"ray) -> x{t_seq / t_par:.2f}; load {os.getloadavg()[0]:.1f}", flush=True)
-        if "margin" not in args.skip:
+        if args.pair:
+            spec, f = load_spec(args.nlink), args.formulation
+            # warm-up: a small probe in every process (imports, the chain model's functions) before the clock
+            client.run(probe_task, spec, f, 0.1)
+            probe_task(spec, f, 0.1)
+            t0 = time.perf_counter()
+            seq = [probe_task(spec, f, s) for s in args.pair]
+            t_seq = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            par = client.gather([client.submit(probe_task, spec, f, s, pure=False) for s in args.pair])
+            t_par = time.perf_counter() - t0
+            assert [o for o, _ in seq] == [o for o, _ in par], (seq, par)
+            figures["probes"] = {"spec": args.nlink, "formulation": f, "scales": args.pair,
+                                 "outcomes": [o for o, _ in seq], "in_process_each_s": [t for _, t in seq],
+                                 "dask_each_s": [t for _, t in par], "in_process_s": t_seq, "dask_s": t_par,
+                                 "speedup": t_seq / t_par, "load_average": os.getloadavg()}
+            print(f"margin probes {args.pair} ({Path(args.nlink).name}, {f}): {[o for o, _ in seq]}; in sequence "
+                  f"{t_seq:.1f} s ({', '.join(f'{t:.1f}' for _, t in seq)}) vs at once on Dask {t_par:.1f} s "
+                  f"({', '.join(f'{t:.1f}' for _, t in par)} inside the workers) -> x{t_seq / t_par:.2f}; load "
+                  f"{os.getloadavg()[0]:.1f}", flush=True)
+        elif "margin" not in args.skip:
             spec = load_spec(args.nlink)
             f = args.formulation
             t0 = time.perf_counter()
