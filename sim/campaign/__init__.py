@@ -37,6 +37,7 @@ from verify.spec import Spec, spec_sha256, spec_to_dict
 from ..errors import SimError
 from .engine import Store, batches_of
 from .runs import (
+    COMPILE_FROM,
     OBJECTIVES,
     POINT_KEYS,
     SEED_KEYS,
@@ -151,7 +152,7 @@ def run_campaign(c: Campaign, engine, on_rows: Callable[[list[dict], int], None]
     ident = identity(c)
     store.check_identity(ident)
     store.start(ident)
-    ctx = context(spec_to_dict(c.spec), c.certificate, c.controller, c.trajectory)
+    ctx = context(spec_to_dict(c.spec), c.certificate, c.controller, c.trajectory, compile=c.runs >= COMPILE_FROM)
     stored = store.load()
     state = {"reused": 0, "new": 0}
     start = time.perf_counter()

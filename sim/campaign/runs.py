@@ -42,7 +42,7 @@ from ..sweep import prepare
 from .fast import FastLoop
 
 __all__ = ["Dimension", "dimensions", "POINT_KEYS", "OBJECTIVES", "montecarlo_point", "vertex_point",
-           "unit_point", "disturbance_bound", "context", "build_loop", "fast_loop", "warm", "run_batch",
+           "unit_point", "disturbance_bound", "COMPILE_FROM", "context", "build_loop", "fast_loop", "warm", "run_batch",
            "simulate_point", "objective_value"]
 
 POINT_KEYS = ("mass_scale_1", "mass_scale_2", "disturbance_1", "disturbance_2", "noise_level", "offset_1",
@@ -114,17 +114,24 @@ def objective_value(row: dict[str, Any], objective: str) -> float:
     return float("nan") if value is None else float(value)
 
 
+COMPILE_FROM = 200
+"""Campaigns of at least this many runs compile the rows' evaluation (:mod:`sim.campaign.fast`); smaller ones
+evaluate in CasADi's virtual machine, since compiling (about 1.5 s per worker for the paper's arm, 10 s and more
+for three links) would cost more than it saves (≈ 40 ms per run)."""
+
+
 def context(spec_dict: dict[str, Any], certificate: dict[str, Any] | None, controller: str,
-            trajectory: str) -> dict[str, Any]:
-    """What a worker needs to build the closed loop, with the key its cache uses."""
+            trajectory: str, *, compile: bool = True) -> dict[str, Any]:
+    """What a worker needs to build the closed loop, with the key its cache uses; ``compile``: whether the rows'
+    evaluation is compiled (when a C compiler is there; the rows are the same either way)."""
     body = {"spec": spec_dict, "certificate": certificate, "controller": controller, "trajectory": trajectory}
     key = hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()
-    return {**body, "key": key}
+    return {**body, "key": key, "compile": bool(compile)}
 
 
 _LOOPS: dict[str, tuple[Spec, ClosedLoop]] = {}
 """Per-process cache: the closed loop is built once per worker and reused by every batch."""
-_FAST: dict[str, FastLoop] = {}
+_FAST: dict[tuple[str, bool], FastLoop] = {}
 """Per-process cache of the rows' lean, compiled evaluation (:mod:`sim.campaign.fast`) of each loop."""
 
 
@@ -145,9 +152,9 @@ def build_loop(ctx: dict[str, Any]) -> tuple[Spec, ClosedLoop]:
 
 def fast_loop(ctx: dict[str, Any]) -> FastLoop:
     """The lean evaluation of the loop of ``ctx`` in this process (built, and compiled, on first use)."""
-    key = ctx["key"]
+    key = (ctx["key"], bool(ctx.get("compile", True)))
     if key not in _FAST:
-        _FAST[key] = FastLoop(build_loop(ctx)[1])
+        _FAST[key] = FastLoop(build_loop(ctx)[1], compile=None if key[1] else False)
     return _FAST[key]
 
 
