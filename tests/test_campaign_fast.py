@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -25,12 +27,13 @@ def loop():
 
 
 @pytest.mark.parametrize("compile", [False] + ([True] if jit_options() else []))
-def test_lean_run_is_the_full_run(loop, compile):
+def test_lean_run_is_the_full_run(loop, compile, tmp_path, monkeypatch):
     """Same integration on the same grid: every array the metrics read and every metric agree with
-    ClosedLoop.simulate (the uncompiled reference path) to rounding."""
+    ClosedLoop.simulate (the uncompiled reference path) to rounding. Compiling leaves no file behind."""
     spec, full_loop = loop
+    monkeypatch.chdir(tmp_path)
     fast = FastLoop(full_loop, compile=compile)
-    assert fast.compiled == compile
+    assert fast.compiled == compile and list(tmp_path.iterdir()) == [] and Path.cwd() == tmp_path
     rng = np.random.default_rng(1)
     for _ in range(2):
         kw = {"amplitude": rng.uniform(-1, 1, 2) * [2.0, 0.5], "disturbance_seed": int(rng.integers(1000)),

@@ -21,7 +21,9 @@ It returns a :class:`sim.closedloop.RunResult` whose ``arrays`` hold only t, q, 
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import shutil
 import tempfile
 
@@ -41,10 +43,26 @@ def jit_options() -> dict | None:
     """CasADi options that compile a function with the system C compiler, or None when there is none."""
     if shutil.which("gcc") is None or not ca.Importer.has_plugin("shell"):
         return None
-    # the JIT's temporary sources and libraries go to the temporary folder, not the working directory
-    return {"jit": True, "compiler": "shell", "jit_cleanup": True, "jit_temp_suffix": True,
-            "jit_options": {"compiler": "gcc", "flags": ["-O2"], "verbose": False,
-                            "directory": tempfile.gettempdir()}}
+    # the files are removed with the folder they are built in (_build_folder); CasADi's own clean-up looks for
+    # the sources in the wrong place
+    return {"jit": True, "compiler": "shell", "jit_cleanup": False, "jit_temp_suffix": True,
+            "jit_options": {"compiler": "gcc", "flags": ["-O2"], "verbose": False}}
+
+
+@contextlib.contextmanager
+def _build_folder():
+    """Work in a fresh temporary folder while CasADi compiles, and remove it afterwards.
+
+    The JIT writes its C sources into the working directory (the integrator's derived functions ignore the
+    compiler's ``directory`` option); a worker process is single-threaded while it builds, so changing its working
+    directory for that moment is safe. A loaded shared library stays valid after its file is removed."""
+    here = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix="campaign-jit-") as folder:
+        os.chdir(folder)
+        try:
+            yield folder
+        finally:
+            os.chdir(here)
 
 
 class FastLoop:
@@ -63,8 +81,12 @@ class FastLoop:
             raise SimError("FastLoop(compile=True): no C compiler (gcc) for CasADi's JIT")
         self.compiled = jit is not None
         jit = jit or {}
+        self.nq = loop.x0.size // 2
+        with _build_folder() if jit else contextlib.nullcontext():
+            self._build(loop, jit)
+
+    def _build(self, loop: ClosedLoop, jit: dict) -> None:
         n, nx = loop.tgrid.size, loop.x0.size
-        self.nq = nx // 2
         self.integrator = ca.integrator(loop._fname + "_campaign", "cvodes", loop._dae, 0.0, loop.tgrid,
                                         {**loop._opts, **jit})
         # the output rows of ROWS, cut from the loop's stacked output (its names and their row counts)
