@@ -46,7 +46,7 @@ def jit_options() -> dict | None:
     # the files are removed with the folder they are built in (_build_folder); CasADi's own clean-up looks for
     # the sources in the wrong place
     return {"jit": True, "compiler": "shell", "jit_cleanup": False, "jit_temp_suffix": True,
-            "jit_options": {"compiler": "gcc", "flags": ["-O2"], "verbose": False}}
+            "jit_options": {"compiler": "gcc", "flags": ["-O2"], "verbose": False, "cleanup": False}}
 
 
 @contextlib.contextmanager
