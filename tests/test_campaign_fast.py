@@ -50,3 +50,24 @@ def test_lean_run_is_the_full_run(loop, compile, tmp_path, monkeypatch):
         for k in ("INE", "INU", "peak_torque", "total_variation", "chattering", "reachability_margin",
                   "reach_time", "reachability_violations", "q2_in_box"):
             assert mb[k] == pytest.approx(ma[k], rel=1e-9, abs=1e-12), k
+
+
+def test_a_large_campaign_compiles_and_its_rows_are_the_same(tmp_path, monkeypatch):
+    """Campaigns of >= COMPILE_FROM runs evaluate compiled (given a C compiler); the rows do not depend on it."""
+    import sim.campaign as campaign
+    from sim.campaign.engine import LocalEngine
+    from sim.campaign.runs import _FAST
+    from tests.test_campaign import _campaign, _rows
+
+    spec = parse_spec(SHORT)
+    key = context(spec_to_dict(spec), None, "componentwise", "circle")["key"]
+    rows = {}
+    for threshold in (1000, 4):  # first in the virtual machine, then compiled
+        monkeypatch.setattr(campaign, "COMPILE_FROM", threshold)
+        campaign.run_campaign(_campaign(spec, tmp_path / str(threshold), runs=4), LocalEngine())
+        assert _FAST[(key, threshold == 4)].compiled == (threshold == 4 and jit_options() is not None)
+        rows[threshold] = _rows(tmp_path / str(threshold))
+    for a, b in zip(rows[1000], rows[4], strict=True):
+        assert a.keys() == b.keys()
+        for k in a:
+            assert a[k] == b[k] or (isinstance(a[k], float) and a[k] == pytest.approx(b[k], rel=1e-12)), k
