@@ -49,7 +49,12 @@ def load_campaign(folder: str | Path) -> dict[str, Any]:
 def _named_cases(sim: SimData | None, summary: dict[str, Any]) -> list[list[Any]]:
     if sim is None:
         return []
-    return [[f"named case: masses {100 * m['mass_scale']:+g} %", num(m["INE"]), num(m["INU"])]
+    def label(m: dict[str, Any]) -> str:  # the paper's mass scale where a run has one, else its case's name
+        if m.get("mass_scale") is not None:
+            return f"named case: masses {100 * m['mass_scale']:+g} %"
+        return f"named case: {m.get('case', m.get('name'))}"
+
+    return [[label(m), num(m["INE"]), num(m["INU"])]
             for m in sim.run_meta()
             if m["controller"] == summary["controller"] and m["trajectory"] == summary["trajectory"]]
 

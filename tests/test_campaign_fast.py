@@ -9,6 +9,7 @@ import pytest
 
 from sim.campaign.fast import FastLoop, jit_options
 from sim.campaign.runs import build_loop, context
+from sim.cases import point_at
 from sim.closedloop import ClosedLoop
 from sim.metrics import run_metrics
 from tests.test_campaign import SHORT
@@ -52,6 +53,21 @@ def test_lean_run_is_the_full_run(loop, compile, tmp_path, monkeypatch):
             assert mb[k] == pytest.approx(ma[k], rel=1e-9, abs=1e-12), k
 
 
+@pytest.mark.slow
+def test_lean_run_is_the_full_run_on_a_three_link_arm():
+    """The same on the 3-link example (gravity, payload, inertias; 0.1 s): the layout of the loop's parameters
+    (π, φ, disturbance) and outputs (n rows each) is read off the loop, not assumed."""
+    from tests.test_campaign_nlink import ROOT, _short
+
+    spec = parse_spec(_short(ROOT / "examples/nlink/arm3.toml", 0.1))
+    _, loop = build_loop(context(spec_to_dict(spec), None, "componentwise", spec.trajectory[0].name))
+    fast = FastLoop(loop)
+    pt = point_at(spec, "x", [0.1, -0.1, 0.05, 0.1, 0.0, -0.1, 0.2, 0.0, 0.0, 0.0])
+    a, b = loop.simulate(pt, offset=[0.01, 0.0, -0.01]), fast.simulate(pt, offset=[0.01, 0.0, -0.01])
+    assert b.arrays["u"].shape == (loop.tgrid.size, 3)
+    for k in b.arrays:
+        np.testing.assert_allclose(b.arrays[k], a.arrays[k], rtol=1e-12, atol=1e-12, err_msg=k)
+    assert b.INE == pytest.approx(a.INE, rel=1e-12) and b.point is not None and np.all(b.point.pi == pt.pi)
 def test_a_large_campaign_compiles_and_its_rows_are_the_same(tmp_path, monkeypatch):
     """Campaigns of >= COMPILE_FROM runs evaluate compiled (given a C compiler); the rows do not depend on it."""
     import sim.campaign as campaign

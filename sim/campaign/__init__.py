@@ -39,15 +39,16 @@ from .engine import Store, batches_of
 from .runs import (
     COMPILE_FROM,
     OBJECTIVES,
-    POINT_KEYS,
     SEED_KEYS,
     Dimension,
     context,
     dimensions,
     montecarlo_point,
     objective_value,
+    point_keys,
     simulate_point,
     unit_point,
+    value_keys,
     vertex_point,
 )
 
@@ -131,12 +132,13 @@ def claims_apply(c: Campaign) -> bool:
     return f in ("product", "separated") and bool(forms.get(f, {}).get("feasible"))
 
 
-def _parameters(row: dict[str, Any]) -> dict[str, Any]:
-    return {k: row[k] for k in (*POINT_KEYS, *SEED_KEYS, "mass_1", "mass_2")}
+def _parameters(spec: Spec, row: dict[str, Any]) -> dict[str, Any]:
+    """The point of a row (offsets, settings, seeds) and its true parameter values."""
+    return {k: row[k] for k in (*point_keys(spec), *SEED_KEYS, *value_keys(spec))}
 
 
 def _same_point(row: dict[str, Any], point: dict[str, Any]) -> bool:
-    return all(row.get(k) == point[k] for k in (*POINT_KEYS, *SEED_KEYS))
+    return all(row.get(k) == v for k, v in point.items())
 
 
 def _json_float(v: Any) -> Any:
@@ -262,13 +264,13 @@ def _finish(c: Campaign, ctx, rows, progress, state, elapsed, engine) -> dict[st
     if finite.any():
         k = int(np.flatnonzero(finite)[np.argmax(values[finite])])
         worst = rows[k]
-        _, _, result = simulate_point(ctx, _parameters(worst))
+        _, _, result = simulate_point(ctx, _parameters(c.spec, worst))
         buf = io.BytesIO()
         np.savez(buf, **result.arrays)
         write_atomic(c.out / "worst.npz", buf.getvalue())
         summary["worst"] = {"run": int(worst["run"]), "value": float(values[k]),
                             "in_certified_box": bool(worst["in_certified_box"]),
-                            "parameters": {k2: _json_float(v) for k2, v in _parameters(worst).items()},
+                            "parameters": {k2: _json_float(v) for k2, v in _parameters(c.spec, worst).items()},
                             "npz": "worst.npz",
                             "resimulated_INE": result.INE, "resimulated_INU": result.INU}
     claimed = claims_apply(c)
@@ -281,7 +283,7 @@ def _finish(c: Campaign, ctx, rows, progress, state, elapsed, engine) -> dict[st
                 "formulation of a certified design"),
         "count": len(bad),
         "runs": [{"run": int(r["run"]), "reachability": float(r["reachability"]),
-                  "parameters": {k2: _json_float(v) for k2, v in _parameters(r).items()}}
+                  "parameters": {k2: _json_float(v) for k2, v in _parameters(c.spec, r).items()}}
                  for r in sorted(bad, key=lambda r: -r["reachability"])[:KEEP_VIOLATIONS]],
     }
     text = json.dumps(summary, indent=1, sort_keys=True, allow_nan=False) + "\n"

@@ -161,8 +161,7 @@ class FastLoop:
             arrays[k] = Y[:, at:at + size].copy()
             at += size
         stats = self._ibuf.stats()
-        extra = {"point": loop.point(point)} if hasattr(loop, "point") else {}
-        masses = extra["point"].masses().copy() if extra else np.asarray(point, dtype=float).reshape(-1)
-        return RunResult(loop.law.name, loop.ref.trajectory.name, masses, arrays,
+        pt = loop.point(point)
+        return RunResult(loop.law.name, loop.ref.trajectory.name, pt.masses().copy(), arrays,
                          INE=float(Q[-1, 0]), INU=float(Q[-1, 1]), INU_L2=math.sqrt(float(Q[-1, 2])),
-                         stats={k: int(stats[k]) for k in _STATS if k in stats}, **extra)
+                         stats={k: int(stats[k]) for k in _STATS if k in stats}, point=pt)

@@ -1,23 +1,29 @@
 """The space a campaign explores, the points each method picks, and one batch of runs on a worker.
 
-The space is a box with one dimension per uncertain setting of width > 0:
+The space is a box with one dimension per uncertain setting of width > 0 (i = 1..n, the arm's joints):
 
-``mass_scale_i``   relative mass perturbation δm_i/M̃_i ∈ [-c_i, c_i] (``uncertainty.mass``);
-``disturbance_i``  disturbance amplitude a_i ∈ [-A_i, A_i] (``simulation.disturbance_amplitude``; only when
-                   ``simulation.disturbance`` is not none);
-``noise_level``    ∈ [0, 1], scaling the standard deviations ``simulation.noise_q`` / ``noise_qdot``;
-``offset_i``       initial joint offset o_i ∈ [-O_i, O_i] (``simulation.initial_offset``).
+``mass_scale_i``      relative offset of m_i ∈ [-c, c] (``uncertainty.mass``);
+``inertia_scale_i``   relative offset of I_i (``uncertainty.inertia``; only when I_i ≠ 0);
+``payload_scale``     relative offset of the payload mass (``uncertainty.payload``; only when it is ≠ 0);
+``friction_scale_i``  relative offset of joint i's viscous and Coulomb friction together
+                      (``uncertainty.friction``; only when the joint has friction);
+``disturbance_i``     disturbance amplitude a_i ∈ [-A_i, A_i] (``simulation.disturbance_amplitude``; only when
+                      ``simulation.disturbance`` is not none);
+``noise_level``       ∈ [0, 1], scaling the standard deviations ``simulation.noise_q`` / ``noise_qdot``;
+``offset_i``          initial joint offset o_i ∈ [-O_i, O_i] (``simulation.initial_offset``).
 
-A setting of width 0 stays at its nominal value 0. Besides the point, a run has the seeds of its disturbance
-phases and noise samples: ``montecarlo`` draws them per run; ``vertices`` and ``falsify`` use the spec's seeds
-(common random numbers: the objective is then a function of the point alone, which is what an optimiser needs).
+The parameter offsets are those of :class:`sim.cases.Point` (true value = nominal·(1 + offset)). A setting of width
+0 stays at 0. Besides the point, a run has the seeds of its disturbance phases and noise samples: ``montecarlo``
+draws them per run; ``vertices`` and ``falsify`` use the spec's seeds (common random numbers: the objective is then
+a function of the point alone, which is what an optimiser needs).
 
 Run i's point depends only on (seed, i): Monte Carlo draws it from ``numpy.random.default_rng([seed, i])``;
 vertex i is the corner whose j-th coordinate is hi when bit j of i is set.
 
-The certified claims (reachability outside the boundary layer, :mod:`verify.xi`) cover a run when its masses are in
-the box, |a_i| ≤ ``uncertainty.disturbance`` (0 while the spec has no such field), there is no measurement noise
-(the certificate assumes the controller sees the state) and q2 stays in ``uncertainty.q2``.
+The certified claims (reachability outside the boundary layer, :mod:`verify.xi`) cover a run when its parameters
+are in the box (:func:`sim.metrics.parameters_in_box`), |a_i| ≤ ``uncertainty.disturbance`` (0 where the spec
+gives none), there is no measurement noise (the certificate assumes the controller sees the state) and every
+relative angle stays in its range ``uncertainty.q``.
 """
 
 from __future__ import annotations
@@ -33,20 +39,20 @@ import numpy as np
 
 from verify.spec import Spec, spec_from_dict
 
+from ..cases import point_at
 from ..closedloop import ClosedLoop
 from ..controllers import control_law
 from ..disturbance import noise_samples
 from ..errors import SimError
-from ..metrics import run_metrics
+from ..metrics import parameters_in_box, run_metrics
 from ..sweep import prepare
 from .fast import FastLoop
 
-__all__ = ["Dimension", "dimensions", "POINT_KEYS", "OBJECTIVES", "montecarlo_point", "vertex_point",
-           "unit_point", "disturbance_bound", "COMPILE_FROM", "context", "build_loop", "fast_loop", "warm", "run_batch",
+__all__ = ["Dimension", "dimensions", "point_keys", "value_keys", "OBJECTIVES", "montecarlo_point", "vertex_point",
+           "unit_point", "disturbance_bound", "COMPILE_FROM", "context", "build_loop", "fast_loop", "warm",
+           "run_batch",
            "simulate_point", "objective_value"]
 
-POINT_KEYS = ("mass_scale_1", "mass_scale_2", "disturbance_1", "disturbance_2", "noise_level", "offset_1",
-              "offset_2")
 SEED_KEYS = ("disturbance_seed", "noise_seed")
 OBJECTIVES = {"INE": "INE", "INU": "INU", "peak": "peak", "chattering": "chattering",
               "reachability": "reachability"}
@@ -56,27 +62,58 @@ cutoff; reachability = max s_i ṡ_i + η_i |s_i| outside the boundary layer).""
 
 @dataclass(frozen=True)
 class Dimension:
-    """One dimension of the box: a key of :data:`POINT_KEYS` and its range."""
+    """One dimension of the box: a key of :func:`point_keys` and its range."""
 
     name: str
     lo: float
     hi: float
 
 
+def point_keys(spec: Spec) -> tuple[str, ...]:
+    """Every coordinate of a point of ``spec``'s campaigns (the uncertain ones are :func:`dimensions`), in order."""
+    n = spec.arm.n
+    per = lambda name: tuple(f"{name}_{i + 1}" for i in range(n))  # noqa: E731
+    return (*per("mass_scale"), *per("inertia_scale"), "payload_scale", *per("friction_scale"), *per("disturbance"),
+            "noise_level", *per("offset"))
+
+
+def value_keys(spec: Spec) -> tuple[str, ...]:
+    """The true parameter values a row reports beside the offsets (mass_i, inertia_i, payload, viscous_i,
+    coulomb_i)."""
+    n = spec.arm.n
+    per = lambda name: tuple(f"{name}_{i + 1}" for i in range(n))  # noqa: E731
+    return (*per("mass"), *per("inertia"), "payload", *per("viscous"), *per("coulomb"))
+
+
+def _per_joint(value, n: int) -> np.ndarray:
+    """A per-joint setting as (n,): () is 0 for every joint."""
+    v = np.asarray(value if value is not None else (), dtype=float).reshape(-1)
+    return np.zeros(n) if v.size == 0 else np.broadcast_to(v, (n,)).astype(float)
+
+
 def dimensions(spec: Spec) -> list[Dimension]:
     """The box of ``spec`` (see the module docstring); dimensions of width 0 are left out."""
-    sim = spec.simulation
-    dims = [Dimension(f"mass_scale_{i + 1}", -c, c) for i, c in enumerate(spec.uncertainty.mass)]
+    sim, unc, arm, n = spec.simulation, spec.uncertainty, spec.arm, spec.arm.n
+    inertia = [k.inertia for k in arm.links]
+    friction = [(k.viscous, k.coulomb) for k in arm.links]
+    dims = [Dimension(f"mass_scale_{i + 1}", -c, c) for i, c in enumerate(_per_joint(unc.mass, n))]
+    dims += [Dimension(f"inertia_scale_{i + 1}", -c, c) for i, c in enumerate(_per_joint(unc.inertia, n))
+             if inertia[i] != 0]
+    if arm.payload.mass != 0:
+        dims.append(Dimension("payload_scale", -unc.payload, unc.payload))
+    dims += [Dimension(f"friction_scale_{i + 1}", -c, c) for i, c in enumerate(_per_joint(unc.friction, n))
+             if friction[i] != (0, 0)]
     if sim.disturbance != "none":
-        dims += [Dimension(f"disturbance_{i + 1}", -a, a) for i, a in enumerate(sim.disturbance_amplitude)]
+        dims += [Dimension(f"disturbance_{i + 1}", -a, a)
+                 for i, a in enumerate(_per_joint(sim.disturbance_amplitude, n))]
     if any(v > 0 for v in (*sim.noise_q, *sim.noise_qdot)):
         dims.append(Dimension("noise_level", 0.0, 1.0))
-    dims += [Dimension(f"offset_{i + 1}", -o, o) for i, o in enumerate(sim.initial_offset)]
+    dims += [Dimension(f"offset_{i + 1}", -o, o) for i, o in enumerate(_per_joint(sim.initial_offset, n))]
     return [d for d in dims if d.hi > d.lo]
 
 
 def _point(spec: Spec, dims: list[Dimension], unit: np.ndarray, seeds: tuple[int, int]) -> dict[str, float]:
-    point: dict[str, Any] = dict.fromkeys(POINT_KEYS, 0.0)
+    point: dict[str, Any] = dict.fromkeys(point_keys(spec), 0.0)
     for d, u in zip(dims, unit, strict=True):
         point[d.name] = float(d.lo + float(u) * (d.hi - d.lo))
     point["disturbance_seed"], point["noise_seed"] = int(seeds[0]), int(seeds[1])
@@ -104,9 +141,21 @@ def unit_point(spec: Spec, dims: list[Dimension], unit) -> dict[str, float]:
 
 
 def disturbance_bound(spec: Spec) -> np.ndarray:
-    """|d_i| the certificate covers: ``uncertainty.disturbance`` when the spec has that field, else 0."""
-    value = getattr(spec.uncertainty, "disturbance", None)
-    return np.zeros(2) if value is None else np.broadcast_to(np.asarray(value, dtype=float), (2,)).copy()
+    """|d_i| the certificate covers (n,): ``uncertainty.disturbance``, 0 where the spec gives none."""
+    return _per_joint(getattr(spec.uncertainty, "disturbance", ()), spec.arm.n)
+
+
+def _offsets(spec: Spec, point: dict[str, Any]) -> np.ndarray:
+    """The point's parameter offsets in the layout of :class:`sim.cases.Point` (mass, inertia, payload,
+    friction)."""
+    n = spec.arm.n
+    return np.array([*(point[f"mass_scale_{i + 1}"] for i in range(n)),
+                     *(point[f"inertia_scale_{i + 1}"] for i in range(n)), point["payload_scale"],
+                     *(point[f"friction_scale_{i + 1}"] for i in range(n))], dtype=float)
+
+
+def _joint(point: dict[str, Any], name: str, n: int) -> np.ndarray:
+    return np.array([point[f"{name}_{i + 1}"] for i in range(n)], dtype=float)
 
 
 def objective_value(row: dict[str, Any], objective: str) -> float:
@@ -170,56 +219,57 @@ def simulate_point(ctx: dict[str, Any], point: dict[str, Any], *, lean: bool = F
     and grid, only the arrays the metrics read)."""
     spec, loop = build_loop(ctx)
     run = fast_loop(ctx).simulate if lean else loop.simulate
-    sim = spec.simulation
-    masses = np.asarray(spec.arm.masses) * (1.0 + np.array([point["mass_scale_1"], point["mass_scale_2"]]))
+    sim, n = spec.simulation, spec.arm.n
     noise = None
     if loop.noisy:
         noise = noise_samples(sim, loop.tgrid.size, seed=int(point["noise_seed"]), level=point["noise_level"])
-    return spec, loop, run(masses, amplitude=[point["disturbance_1"], point["disturbance_2"]],
-                                     disturbance_seed=int(point["disturbance_seed"]), noise=noise,
-                                     offset=[point["offset_1"], point["offset_2"]])
+    return spec, loop, run(point_at(spec, "campaign", _offsets(spec, point)),
+                           amplitude=_joint(point, "disturbance", n),
+                           disturbance_seed=int(point["disturbance_seed"]), noise=noise,
+                           offset=_joint(point, "offset", n))
 
 
-_METRIC_NAN = {"INE": np.nan, "INU": np.nan, "peak_u_1": np.nan, "peak_u_2": np.nan, "peak": np.nan,
-               "tv_u_1": np.nan, "tv_u_2": np.nan, "chattering": np.nan, "reachability": np.nan,
-               "reach_time_1": np.nan, "reach_time_2": np.nan, "reachability_violations": -1,
-               "q2_in_box": False, "nsteps": -1}
+def _metric_nan(n: int) -> dict[str, Any]:
+    """The metric columns of a failed run."""
+    per = lambda name: {f"{name}_{i + 1}": np.nan for i in range(n)}  # noqa: E731
+    return {"INE": np.nan, "INU": np.nan, **per("peak_u"), "peak": np.nan, **per("tv_u"), "chattering": np.nan,
+            "reachability": np.nan, **per("reach_time"), "reachability_violations": -1, "q_in_box": False,
+            "nsteps": -1}
 
 
 def _row(ctx: dict[str, Any], point: dict[str, Any]) -> dict[str, Any]:
     """One run as a row of runs.parquet: the point, the settings, the metrics (NaN and ``error`` on failure)."""
     spec, loop = build_loop(ctx)
-    sim = spec.simulation
+    sim, n = spec.simulation, spec.arm.n
+    pt = point_at(spec, "campaign", _offsets(spec, point))
+    level = point["noise_level"]
     row: dict[str, Any] = {**point, "controller": ctx["controller"], "trajectory": ctx["trajectory"],
                            "disturbance": sim.disturbance, "disturbance_frequency": sim.disturbance_frequency,
                            "disturbance_start": sim.disturbance_start,
-                           "noise_q_1": point["noise_level"] * sim.noise_q[0],
-                           "noise_q_2": point["noise_level"] * sim.noise_q[1],
-                           "noise_qdot_1": point["noise_level"] * sim.noise_qdot[0],
-                           "noise_qdot_2": point["noise_level"] * sim.noise_qdot[1],
-                           "mass_1": spec.arm.masses[0] * (1.0 + point["mass_scale_1"]),
-                           "mass_2": spec.arm.masses[1] * (1.0 + point["mass_scale_2"]), "error": ""}
+                           **{f"noise_q_{i + 1}": level * v for i, v in enumerate(_per_joint(sim.noise_q, n))},
+                           **{f"noise_qdot_{i + 1}": level * v
+                              for i, v in enumerate(_per_joint(sim.noise_qdot, n))},
+                           **dict(zip(value_keys(spec), map(float, (*pt.pi, *pt.phi)), strict=True)), "error": ""}
     start = time.perf_counter()
     try:
         _, _, result = simulate_point(ctx, point, lean=True)
     except SimError as exc:
-        row.update(_METRIC_NAN, error=str(exc), in_certified_box=False, seconds=time.perf_counter() - start)
+        row.update(_metric_nan(n), error=str(exc), in_certified_box=False, seconds=time.perf_counter() - start)
         return row
-    m = run_metrics(spec, result, point["mass_scale_1"])
+    m = run_metrics(spec, result, pt)
     reach = m["reachability_margin"]
-    row.update({"INE": m["INE"], "INU": m["INU"], "peak_u_1": m["peak_torque"][0], "peak_u_2": m["peak_torque"][1],
-                "peak": max(m["peak_torque"]), "tv_u_1": m["total_variation"][0], "tv_u_2": m["total_variation"][1],
-                "chattering": m["chattering"], "reachability": float("-inf") if reach is None else reach,
-                "reach_time_1": np.nan if m["reach_time"][0] is None else m["reach_time"][0],
-                "reach_time_2": np.nan if m["reach_time"][1] is None else m["reach_time"][1],
-                "reachability_violations": m["reachability_violations"], "q2_in_box": m["q2_in_box"],
+    row.update({"INE": m["INE"], "INU": m["INU"], "peak": max(m["peak_torque"]), "chattering": m["chattering"],
+                "reachability": float("-inf") if reach is None else reach,
+                "reachability_violations": m["reachability_violations"], "q_in_box": bool(all(m["q_in_box"])),
                 "nsteps": result.stats.get("nsteps", -1)})
-    scales = np.array([point["mass_scale_1"], point["mass_scale_2"]])
-    amplitude = np.abs([point["disturbance_1"], point["disturbance_2"]]) if sim.disturbance != "none" else 0.0
-    row["in_certified_box"] = bool(np.all(np.abs(scales) <= np.asarray(spec.uncertainty.mass))
-                                   and np.all(amplitude <= disturbance_bound(spec))
-                                   and point["noise_level"] * max(*sim.noise_q, *sim.noise_qdot) == 0.0
-                                   and m["q2_in_box"])
+    for i in range(n):
+        row[f"peak_u_{i + 1}"] = m["peak_torque"][i]
+        row[f"tv_u_{i + 1}"] = m["total_variation"][i]
+        row[f"reach_time_{i + 1}"] = np.nan if m["reach_time"][i] is None else m["reach_time"][i]
+    amplitude = np.abs(_joint(point, "disturbance", n)) if sim.disturbance != "none" else np.zeros(n)
+    noiseless = level * max(0.0, *sim.noise_q, *sim.noise_qdot) == 0.0
+    row["in_certified_box"] = bool(parameters_in_box(spec, pt) and np.all(amplitude <= disturbance_bound(spec))
+                                   and noiseless and row["q_in_box"])
     row["seconds"] = time.perf_counter() - start
     return row
 
