@@ -115,7 +115,8 @@ class Campaign:
 def identity(c: Campaign) -> dict[str, Any]:
     """What the runs of a folder depend on (all but N: a re-run may ask for more or fewer runs)."""
     cert = c.certificate or {}
-    ident = {"version": 1, "spec_sha256": spec_sha256(c.spec), "certificate_sha256": cert.get("sha256"),
+    # version 2: the n-joint row layout (a folder written by version 1 holds another campaign)
+    ident = {"version": 2, "spec_sha256": spec_sha256(c.spec), "certificate_sha256": cert.get("sha256"),
              "method": c.method, "seed": c.seed, "controller": c.controller, "trajectory": c.trajectory}
     if c.method == "falsify":  # the optimiser's path depends on what it maximises
         ident["objective"] = c.objective
