@@ -70,6 +70,7 @@ def main() -> int:
     ap.add_argument("--skip", nargs="*", default=(), choices=("overhead", "falsify", "montecarlo"))
     args = ap.parse_args()
     out = Path(args.out or tempfile.mkdtemp(prefix="bench-campaign-"))
+    out.mkdir(parents=True, exist_ok=True)
     spec = default_spec()
     if args.cert:
         cert = json.loads(Path(args.cert).read_text())
