@@ -37,16 +37,18 @@ from verify.spec import Spec, spec_sha256, spec_to_dict
 from ..errors import SimError
 from .engine import Store, batches_of
 from .runs import (
+    COMPILE_FROM,
     OBJECTIVES,
-    POINT_KEYS,
     SEED_KEYS,
     Dimension,
     context,
     dimensions,
     montecarlo_point,
     objective_value,
+    point_keys,
     simulate_point,
     unit_point,
+    value_keys,
     vertex_point,
 )
 
@@ -113,7 +115,8 @@ class Campaign:
 def identity(c: Campaign) -> dict[str, Any]:
     """What the runs of a folder depend on (all but N: a re-run may ask for more or fewer runs)."""
     cert = c.certificate or {}
-    ident = {"version": 1, "spec_sha256": spec_sha256(c.spec), "certificate_sha256": cert.get("sha256"),
+    # version 2: the n-joint row layout (a folder written by version 1 holds another campaign)
+    ident = {"version": 2, "spec_sha256": spec_sha256(c.spec), "certificate_sha256": cert.get("sha256"),
              "method": c.method, "seed": c.seed, "controller": c.controller, "trajectory": c.trajectory}
     if c.method == "falsify":  # the optimiser's path depends on what it maximises
         ident["objective"] = c.objective
@@ -130,12 +133,13 @@ def claims_apply(c: Campaign) -> bool:
     return f in ("product", "separated") and bool(forms.get(f, {}).get("feasible"))
 
 
-def _parameters(row: dict[str, Any]) -> dict[str, Any]:
-    return {k: row[k] for k in (*POINT_KEYS, *SEED_KEYS, "mass_1", "mass_2")}
+def _parameters(spec: Spec, row: dict[str, Any]) -> dict[str, Any]:
+    """The point of a row (offsets, settings, seeds) and its true parameter values."""
+    return {k: row[k] for k in (*point_keys(spec), *SEED_KEYS, *value_keys(spec))}
 
 
 def _same_point(row: dict[str, Any], point: dict[str, Any]) -> bool:
-    return all(row.get(k) == point[k] for k in (*POINT_KEYS, *SEED_KEYS))
+    return all(row.get(k) == v for k, v in point.items())
 
 
 def _json_float(v: Any) -> Any:
@@ -151,7 +155,7 @@ def run_campaign(c: Campaign, engine, on_rows: Callable[[list[dict], int], None]
     ident = identity(c)
     store.check_identity(ident)
     store.start(ident)
-    ctx = context(spec_to_dict(c.spec), c.certificate, c.controller, c.trajectory)
+    ctx = context(spec_to_dict(c.spec), c.certificate, c.controller, c.trajectory, compile=c.runs >= COMPILE_FROM)
     stored = store.load()
     state = {"reused": 0, "new": 0}
     start = time.perf_counter()
@@ -261,13 +265,13 @@ def _finish(c: Campaign, ctx, rows, progress, state, elapsed, engine) -> dict[st
     if finite.any():
         k = int(np.flatnonzero(finite)[np.argmax(values[finite])])
         worst = rows[k]
-        _, _, result = simulate_point(ctx, _parameters(worst))
+        _, _, result = simulate_point(ctx, _parameters(c.spec, worst))
         buf = io.BytesIO()
         np.savez(buf, **result.arrays)
         write_atomic(c.out / "worst.npz", buf.getvalue())
         summary["worst"] = {"run": int(worst["run"]), "value": float(values[k]),
                             "in_certified_box": bool(worst["in_certified_box"]),
-                            "parameters": {k2: _json_float(v) for k2, v in _parameters(worst).items()},
+                            "parameters": {k2: _json_float(v) for k2, v in _parameters(c.spec, worst).items()},
                             "npz": "worst.npz",
                             "resimulated_INE": result.INE, "resimulated_INU": result.INU}
     claimed = claims_apply(c)
@@ -280,7 +284,7 @@ def _finish(c: Campaign, ctx, rows, progress, state, elapsed, engine) -> dict[st
                 "formulation of a certified design"),
         "count": len(bad),
         "runs": [{"run": int(r["run"]), "reachability": float(r["reachability"]),
-                  "parameters": {k2: _json_float(v) for k2, v in _parameters(r).items()}}
+                  "parameters": {k2: _json_float(v) for k2, v in _parameters(c.spec, r).items()}}
                  for r in sorted(bad, key=lambda r: -r["reachability"])[:KEEP_VIOLATIONS]],
     }
     text = json.dumps(summary, indent=1, sort_keys=True, allow_nan=False) + "\n"
