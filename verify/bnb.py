@@ -39,7 +39,8 @@ from .bounds import MatrixBound, ScalarBound
 from .enclose import QUANTITIES, arb_values, basis_values, enclose, point_values
 from .spec import Spec
 
-__all__ = ["Partition", "EngineResult", "bound_basis", "bound_spec", "decides", "default_rel_tol"]
+__all__ = ["Partition", "EngineResult", "bound_basis", "bound_spec", "decides", "decision_targets",
+           "default_rel_tol", "is_m_matrix_bound"]
 
 
 def default_rel_tol(n: int) -> float:
@@ -123,6 +124,38 @@ def decides(B: np.ndarray, x: np.ndarray) -> bool:
         if s <= 0:
             return False
     return True
+
+
+def is_m_matrix_bound(B: np.ndarray, tau: float) -> bool:
+    """τI − B a nonsingular M-matrix, decided exactly; an infinite bound (a box not proved yet) is not one."""
+    from .exact import m_matrix_test, shifted_identity_minus
+
+    B = np.asarray(B, dtype=float)
+    return bool(np.all(np.isfinite(B))) and m_matrix_test(shifted_identity_minus(B.tolist(), tau))[0]
+
+
+def decision_targets(L: np.ndarray, tau: float, share: float = 0.5) -> np.ndarray | None:
+    """Entrywise targets T ≥ L for an upper bound B̄ ≥ L whose τI − B̄ is to be a nonsingular M-matrix.
+
+    With the Perron vector x > 0 of the values attained L (Lx = ρ_L x) and ρ_L < τ, the targets
+    T_ij = L_ij + share·(τ − ρ_L)·x_i/(n·x_j) give (Tx)_i = (ρ_L + share·(τ − ρ_L))·x_i < τx_i, so any B̄ ≤ T
+    makes τI − B̄ an M-matrix (Collatz–Wielandt). The slack goes where the certificate can afford it: an entry
+    that x weighs lightly (a small x_j against x_i) may be loose by much more than its own size, a heavy one by
+    less — far fewer boxes than one relative tolerance for every entry. Only a guide for the splitting: the
+    decision itself is the exact test of :func:`is_m_matrix_bound`.
+
+    Returns None when ρ_L ≥ τ (the values attained already refute) or no positive x is found.
+    """
+    L = np.maximum(np.asarray(L, dtype=float), 0.0)
+    n = L.shape[0]
+    # Perron vector of L + εJ (positive, so x > 0 and it is the limit for ε → 0)
+    K = L + 1e-9 * max(float(L.max()), 1e-300)
+    w, V = np.linalg.eig(K)
+    k = int(np.argmax(w.real))
+    rho, x = float(w[k].real), np.abs(V[:, k].real)
+    if not (rho < tau) or not np.all(x > 0):
+        return None
+    return L + share * (tau - rho) * x[:, None] / (n * x[None, :])
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -265,6 +298,7 @@ def bound_basis(
     split_parameters: bool = True,
     polish: bool = True,
     stop: Callable[[dict[str, np.ndarray]], bool] | None = None,
+    decide: tuple[str, float] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> EngineResult:
     """Bounds of the four matrices of an inertia basis over Q × Π, with the proving partition.
@@ -290,6 +324,12 @@ def bound_basis(
     stop : callable, optional
         Called each round with the current uppers {name: (n, n)}; returning True stops refining (decide, then
         tighten: e.g. ``lambda U: decides(U["delta_G_M_o"], x)``).
+    decide : (name, τ), optional
+        Decide, then tighten: until I − Ū and τI − Ū of quantity ``name`` are proved nonsingular M-matrices
+        (exactly, :func:`is_m_matrix_bound`), split only where ``name`` exceeds the targets of
+        :func:`decision_targets` (or where some upper is not finite yet); once decided, or once the attained
+        values refute (ρ of the witness values ≥ τ), tighten every entry to ``rel_tol`` within ``max_boxes``.
+        With ``stop`` also given, a refutation ends the run at once (as ``stop`` ends it once decided).
     progress : callable, optional
         Called with a short message each round.
     """
@@ -338,14 +378,35 @@ def bound_basis(
         return np.maximum(lower * (1 + rel), lower + np.repeat(scale, n * n))
 
     rounds = 0
+    deciding_phase = decide is not None
     while True:
         up = U.max(axis=0)
-        thr = thresholds(wit.value)
+        if deciding_phase:
+            qi = QUANTITIES.index(decide[0])
+            block = up.reshape(4, n, n)[qi]
+            if is_m_matrix_bound(block, 1.0) and is_m_matrix_bound(block, decide[1]):
+                deciding_phase = False  # decided: tighten from here on
+                if progress:
+                    progress(f"round {rounds}: decided at {U.shape[0]} boxes")
+        if deciding_phase:
+            target = decision_targets(wit.value.reshape(4, n, n)[qi], decide[1])
+            if target is None:  # the values attained already refute: tighten for the record, or stop here
+                if stop is not None:
+                    break
+                deciding_phase = False
+        if deciding_phase:
+            thr = np.full(E, np.inf)
+            thr[qi * n * n:(qi + 1) * n * n] = target.ravel()
+        else:
+            thr = thresholds(wit.value)
         open_e = up > thr
+        unproved = ~np.all(np.isfinite(U), axis=1)  # a box with an infinite upper must be split in any phase
         if progress:
             progress(f"round {rounds}: {U.shape[0]} boxes, {int(open_e.sum())} open entries")
-        if not np.any(open_e) or U.shape[0] >= max_boxes:
+        if not (np.any(open_e) or np.any(unproved)) or U.shape[0] >= max_boxes:
             break
+        if not np.any(open_e):
+            open_e = ~np.isfinite(up)
         if stop is not None and stop({name: up.reshape(4, n, n)[i] for i, name in enumerate(QUANTITIES)}):
             break
         rounds += 1
@@ -353,7 +414,9 @@ def bound_basis(
         # Priority: the excess over the threshold relative to the size of the entry's matrix, so that an entry
         # whose sup is zero (threshold ≈ 0) does not spread the splits uniformly over the whole box.
         scale = np.repeat(np.maximum(wit.value.reshape(4, n * n).max(axis=1), 1e-300), n * n)[open_e]
-        excess = np.max(np.where(np.isfinite(Uo), (Uo - thr[open_e]) / scale, np.inf), axis=1)
+        with np.errstate(invalid="ignore"):
+            excess = np.max(np.where(np.isfinite(Uo), (Uo - thr[open_e]) / scale, np.inf), axis=1)
+        excess = np.where(unproved, np.inf, np.nan_to_num(excess, nan=np.inf))
         room = min(batch, max_boxes - U.shape[0])
         deciding = np.unique(np.argmax(Uo, axis=0))
         order = np.argsort(-excess)
@@ -374,7 +437,9 @@ def bound_basis(
         if split_parameters:
             # Split q where the width of Q costs more than the parameter box on the entry that makes the box
             # excessive (box upper − centre upper vs centre upper − lower), the parameters otherwise.
-            ratio = np.where(np.isfinite(Uo[chosen]), (Uo[chosen] - thr[open_e]) / scale, np.inf)
+            with np.errstate(invalid="ignore"):
+                ratio = np.where(np.isfinite(Uo[chosen]), (Uo[chosen] - thr[open_e]) / scale, np.inf)
+            ratio = np.nan_to_num(ratio, nan=np.inf)
             e_star = np.flatnonzero(open_e)[np.argmax(ratio, axis=1)]
             with np.errstate(invalid="ignore"):  # inf − inf on unproved boxes: NaN, which splits q below
                 qcost = U[chosen, e_star] - Upt[chosen, e_star]
@@ -394,13 +459,14 @@ def bound_basis(
         chi = np.vstack([a_hi, hi_all])
         keep = np.ones(U.shape[0], dtype=bool)
         keep[chosen] = False
-        enc = timed("enclose", enclose, basis, clo[:, :d], chi[:, :d], clo[:, d:], chi[:, d:])
+        enc = timed("enclose", enclose, basis, clo[:, :d], chi[:, :d], clo[:, d:], chi[:, d:], fast=deciding_phase)
         evaluated += clo.shape[0]
         BQlo = np.vstack([BQlo[keep], clo[:, :d]])
         BQhi = np.vstack([BQhi[keep], chi[:, :d]])
         BPlo = np.vstack([BPlo[keep], clo[:, d:]])
         BPhi = np.vstack([BPhi[keep], chi[:, d:]])
-        U = np.vstack([U[keep], _flat(enc.upper)])
+        # A child lies in its parent, so the parent's upper holds on it: keep the smaller (the uppers never grow).
+        U = np.vstack([U[keep], np.minimum(_flat(enc.upper), np.vstack([U[chosen], U[chosen]]))])
         Upt = np.vstack([Upt[keep], _flat(enc.point)])
         rho = np.concatenate([rho[keep], enc.rho])
         W = np.vstack([W[keep], enc.weight])
@@ -448,7 +514,8 @@ def bound_basis(
 
 
 def bound_spec(spec: Spec, rel_tol: float | None = None, scale: float = 1.0,
-                 progress: Callable[[str], None] | None = None, stop: Callable | None = None):
+               progress: Callable[[str], None] | None = None, stop: Callable | None = None,
+               decide: tuple[str, float] | None = None):
     """The n-link engine (:func:`verify.bnb.bound_basis`) on the spec's box, the parameter box scaled by ``scale``.
 
     The scaled radii are rounded up, so the box bounded contains the real scaled box. ``stop(uppers)`` ends the
@@ -464,4 +531,4 @@ def bound_spec(spec: Spec, rel_tol: float | None = None, scale: float = 1.0,
     q = np.asarray(spec.uncertainty.q, dtype=float)
     settings = spec.bounds
     return bound_basis(basis, q[:, 0], q[:, 1], rel_tol=rel_tol, max_boxes=settings.max_boxes, progress=progress,
-                       stop=stop)
+                       stop=stop, decide=decide)

@@ -419,7 +419,8 @@ def parameter_centre(basis, plo: np.ndarray, phi: np.ndarray):
 
 
 def enclose(basis, qlo: np.ndarray, qhi: np.ndarray, plo: np.ndarray | None = None,
-            phi: np.ndarray | None = None, direct: bool = True, mean_value: bool = True) -> Enclosure:
+            phi: np.ndarray | None = None, direct: bool = True, mean_value: bool = True,
+            fast: bool = False) -> Enclosure:
     """Sound upper bounds of the four matrices over boxes [qlo, qhi] (B, n-1) × parameter boxes.
 
     Parameters
@@ -432,7 +433,13 @@ def enclose(basis, qlo: np.ndarray, qhi: np.ndarray, plo: np.ndarray | None = No
     direct : bool
         Also run :func:`direct_forms` and keep the entrywise minimum.
     mean_value : bool
-        Also use the mean-value form in q (:func:`_mean_value`) and keep the entrywise minimum.
+        Also use the mean-value forms in q (:func:`_mean_value`, :func:`_product_mean_value`) and keep the
+        entrywise minimum.
+    fast : bool
+        With ``mean_value``: only the forms that bound ΔG·Mo tightly (the linear forms over Q and
+        :func:`_product_mean_value`), without the direct forms over Q and :func:`_mean_value`: about half the
+        cost, with the same ΔG·Mo on narrow boxes and looser (still sound) bounds of the other matrices — what
+        the decision needs (:func:`verify.bnb.bound_basis` with ``decide``).
 
     Notes
     -----
@@ -469,10 +476,17 @@ def enclose(basis, qlo: np.ndarray, qhi: np.ndarray, plo: np.ndarray | None = No
         mv = (Yp, dY, rad)
     # the second-order term pays at the expansion point (below); over Q the first-order form suffices
     second = False if mean_value else None
-    upper, theta, ok, Ebar, weight, Mo, G, X = _forms(basis, Y, plo, phi, direct, mv, second_order=second)
-    if mean_value:
+    fast = fast and mean_value
+    upper, theta, ok, Ebar, weight, Mo, G, X = _forms(basis, Y, plo, phi, direct and not fast, mv,
+                                                      second_order=second, inverse=not fast)
+    if fast:
+        point = _forms(basis, mv[0], plo, phi, direct)[0]
+    elif mean_value:
         mvf, point = _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct)
         for k, v in mvf.items():
+            upper[k] = np.minimum(upper[k], v)
+    if mean_value:
+        for k, v in _product_mean_value(basis, Y, mv[1], mv[2], plo, phi, point, upper, G).items():
             upper[k] = np.minimum(upper[k], v)
         point = dict(point)
         point["abs_delta_G_abs_M_o"] = umatmul(point["delta_G"], _abs_upper(Mo))
@@ -522,14 +536,92 @@ def _mean_value(basis, qlo, qhi, plo, phi, Mo, G, X, direct):
     return {k: np.where(np.isnan(v), _INF, v) for k, v in out.items()}, point
 
 
-def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None):
+def _quadratic_step(P, D, rad, U):
+    """φ(U) = P + Σ_i ρ_i (I + U) D_i (I + U), rounded upwards (see :func:`_product_mean_value`)."""
+    n = P.shape[-1]
+    IU = _up(np.eye(n) + U)
+    out = P
+    for i in range(D.shape[1]):
+        out = _up(out + _up(umatmul(umatmul(IU, D[:, i]), IU) * rad[:, i, None, None]))
+    return np.where(np.isnan(out), _INF, out)
+
+
+def _product_mean_value(basis, Y, dY, rad, plo, phi, point, upper, G, iterations: int = 40):
+    """Mean-value form in q of F = M⁻¹δM (= −ΔG·Mo) through E = Mo⁻¹δM, which has no cancellation to lose.
+
+    F = (I + E)⁻¹E = I − (I + E)⁻¹, so ∂F/∂q_i = (I − F)(∂E/∂q_i)(I − F), and ∂E/∂q_i = Σ_k δπ_k ∂A_k/∂q_i with
+    ∂A_k/∂q_i = G(∂Y_k/∂q_i − ∂Mo/∂q_i·A_k): linear in δπ, so over Π' its sup is at most
+    D_i = Σ_k max(|plo_k|, |phi_k|)·upper|∂A_k/∂q_i|(Q) — O(Δπ), whereas the derivative of M⁻¹Mo written as
+    M⁻¹dM M⁻¹Mo − M⁻¹dMo (:func:`_mean_value`) is a difference of two O(1) intervals. With P ≥ |F(q_m, ·)| over Π'
+    (the point forms at the box's centre) and F* = sup over Q × Π' of |F|, the mean-value theorem along the
+    segment from q_m gives F* ≤ φ(F*) with φ(U) = P + Σ_i ρ_i (I + U) D_i (I + U).
+
+    * **Bootstrap** (no a priori bound needed): if φ(U) < U entrywise for some finite U, then F* ≤ φ(U). On the
+      box shrunk about q_m by t ∈ [0, 1], f(t) = sup |F| is continuous while M stays nonsingular, f(0) ≤ P < U,
+      and f(t) ≤ P + t Σ ρ_i (I + f(t)) D_i (I + f(t)); at a first t with f(t) ≤ U touching U in some entry
+      this would give f(t) ≤ φ(U) < U, and M cannot become singular first (|F| = |I − (I + E)⁻¹| → ∞ there).
+      This also proves M nonsingular on Q × Π'. U is the fixed-point iterate of φ from P, widened slightly.
+    * **Refinement** of an a priori bound U₀ ≥ F* (the linear forms): F* ≤ φ(U₀), iterated.
+
+    ΔG = −F·G gives |ΔG| ≤ F*·|G| and, by the mean-value theorem with ∂ΔG = −∂F·G + F·G·dMo·G,
+    |ΔG| ≤ |ΔG(q_m, ·)| + Σ_i ρ_i (|∂F_i||G| + F*|G dMo_i G|); then |M⁻¹| ≤ |G| + |ΔG|.
+
+    Returns
+    -------
+    dict
+        Upper bounds of ``delta_G_M_o``, ``delta_G`` and ``M_inv`` over Q × Π' (inf where not proved).
+    """
+    B, d = rad.shape
+    n = basis.n
+    pi0 = np.asarray(basis.pi_nominal, dtype=float)
+    p0 = np.broadcast_to(pi0, plo.shape)
+    G4 = (G[0][:, None], G[1][:, None])
+    A = imatmul(G4, Y)  # A_k = G Y_k over Q, (B, p, n, n)
+    w = np.maximum(np.abs(plo), np.abs(phi))
+    D, GdMoG = [], []
+    for i in range(d):
+        dYi = (dY[0][:, i], dY[1][:, i])
+        dMo = _combine(p0, p0, dYi)
+        dMoA = imatmul((dMo[0][:, None], dMo[1][:, None]), A)
+        dA = imatmul(G4, _sub(dYi, dMoA))
+        D.append(_wsum_upper_b(w, _abs_upper(dA)))
+        GdMoG.append(_abs_upper(imatmul(imatmul(G, dMo), G)))
+    D = np.stack(D, axis=1)  # (B, d, n, n)
+    P = point["delta_G_M_o"]
+    with np.errstate(all="ignore"):
+        U = P
+        for _ in range(iterations):
+            U = _quadratic_step(P, D, rad, U)
+        cand = _up(_up(U * (1.0 + 1e-9)) + 1e-300)
+        good = np.all(np.isfinite(cand), axis=(1, 2)) & np.all(_quadratic_step(P, D, rad, cand) < cand, axis=(1, 2))
+        boot = np.where(good[:, None, None], _quadratic_step(P, D, rad, cand), _INF)
+        U = np.minimum(boot, upper["delta_G_M_o"])
+        for _ in range(3):
+            finite = np.all(np.isfinite(U), axis=(1, 2))
+            step = _quadratic_step(P, D, rad, np.where(finite[:, None, None], U, 0.0))
+            U = np.where(finite[:, None, None], np.minimum(U, step), _INF)
+        aG = _abs_upper(G)
+        IU = _up(np.eye(n) + U)
+        dG = umatmul(U, aG)
+        mv = point["delta_G"]
+        for i in range(d):
+            dF = umatmul(umatmul(IU, D[:, i]), IU)
+            t = _up(umatmul(dF, aG) + umatmul(U, GdMoG[i]))
+            mv = _up(mv + _up(t * rad[:, i, None, None]))
+        dG = np.minimum(dG, mv)
+        out = {"delta_G_M_o": U, "delta_G": dG, "M_inv": _up(aG + dG)}
+    return {k: np.where(np.isnan(v), _INF, v) for k, v in out.items()}
+
+
+def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True):
     """The linear forms (and the direct ones) on given enclosures Y of the basis over Q; see :func:`enclose`.
 
     Returns (upper of M_inv, delta_G, delta_G_M_o; θ; ok; Ē_c; weight; Mo; G; X) with X the enclosure of M⁻¹ over
     Q × Π' (the whole line where not proved). ``mv`` = (Y(q_m), ∂Y/∂q(Q), ρ) makes every inverse a mean-value
     Krawczyk enclosure about q_m (:func:`inverse_enclosure` with ``parts``), and A_k^c = G_c Y_k is also
     enclosed by A_k^c(q_m) + Σ_i ∂A_k^c/∂q_i(Q)·[−ρ_i, ρ_i], ∂A_k^c/∂q_i = −G_c (∂M_c/∂q_i) A_k^c + G_c ∂Y_k/∂q_i
-    (the intersection is kept). Without ``mv``, Q is a point and Y its enclosure.
+    (the intersection is kept). Without ``mv``, Q is a point and Y its enclosure. ``inverse=False`` (only
+    without ``direct``) skips the enclosure X of M⁻¹ (returned as the whole line).
     """
     B = Y[0].shape[0]
     pi0 = np.asarray(basis.pi_nominal, dtype=float)
@@ -622,7 +714,10 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None):
     # M(q, δπ) = M_c(q) + Σ_k (δπ_k − c_k) Y_k(q), |δπ_k − c_k| ≤ r_k: a mean-value set about M_c(q_m).
     parts = [(t, rad[:, i]) for i, t in enumerate(dMc)] + [((Y[0][:, k], Y[1][:, k]), r[:, k])
                                                            for k in range(r.shape[1])]
-    Xlo, Xhi, okX = inverse_enclosure(Mc_p, parts=parts)
+    if inverse or direct:
+        Xlo, Xhi, _ = inverse_enclosure(Mc_p, parts=parts)
+    else:
+        Xlo, Xhi = np.full((B, n, n), -_INF), np.full((B, n, n), _INF)
     X = (Xlo, Xhi)
     if direct:
         for k, v in direct_forms(basis, Y, plo, phi, X, (Glo, Ghi)).items():

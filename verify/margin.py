@@ -20,31 +20,26 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .exact import m_matrix_test, shifted_identity_minus
 from .spec import Spec
 from .xi import SOUND_BOUND, safe_tau
 
 __all__ = ["probe", "scaling_margin"]
 
 
-def _is_m(B, tau: float) -> bool:
-    """τI − B a nonsingular M-matrix, exactly; an infinite bound (a box not proved yet) is not one."""
-    B = np.asarray(B, dtype=float)
-    return bool(np.all(np.isfinite(B))) and m_matrix_test(shifted_identity_minus(B.tolist(), tau))[0]
-
-
 def probe(spec: Spec, formulation: str, scale: float) -> str:
     """``certified``, ``refuted`` or ``undecided`` for the box scaled by ``scale`` (see the module docstring)."""
-    from .bnb import bound_spec  # the engine; imported here so that the module stays light
+    from .bnb import bound_spec, is_m_matrix_bound  # the engine; imported here so that the module stays light
 
+    _is_m = is_m_matrix_bound
     name, tau = SOUND_BOUND[formulation], safe_tau(spec)
-    result = bound_spec(spec, scale=scale, stop=lambda U: _is_m(U[name], 1.0) and _is_m(U[name], tau))
+    result = bound_spec(spec, scale=scale, stop=lambda U: _is_m(U[name], 1.0) and _is_m(U[name], tau),
+                        decide=(name, tau))
     upper = result.bounds[name].upper
     if _is_m(upper, 1.0) and _is_m(upper, tau):
         return "certified"
     lower = result.bounds[name].lower
-    if formulation == "product" and np.all(np.isfinite(lower)) and not _is_m(lower, tau):
-        return "refuted"  # the attained sup of |ΔG·Mo| already fails: so does every sound bound above it
+    if np.all(np.isfinite(lower)) and not (_is_m(lower, 1.0) and _is_m(lower, tau)):
+        return "refuted"  # the attained sup of the formulation's B already fails: so does every sound bound above it
     return "undecided"
 
 

@@ -100,7 +100,10 @@ def certify_chain(
                         "for the paper's two-link arm only (use product or separated, or leave it out)")
     say = progress or (lambda _msg: None)
     say("worst-case bounds over the box (n-link engine)")
-    result = bound_spec(spec, rel_tol=rel_tol, progress=lambda m: say(f"bounds: {m}"))
+    # Decide, then tighten: split where sup|ΔG·Mo| keeps the product formulation from being decided first (its
+    # B is entrywise ≤ the separated one's, so it decides whenever separated could), then tighten all entries.
+    result = bound_spec(spec, rel_tol=rel_tol, progress=lambda m: say(f"bounds: {m}"),
+                        decide=(xi.SOUND_BOUND["product"], xi.safe_tau(spec)))
     infinite = [name for name, b in result.bounds.items() if not np.all(np.isfinite(b.upper))]
     if infinite:  # as the two-link engine: nothing sound to write
         raise BoundsError(f"n-link engine: {', '.join(infinite)} not bounded on every box within max_boxes = "
