@@ -5,11 +5,14 @@ The family: rod links of 0.5 m and 2 kg (com at the middle, I = mL²/12), a 0.5 
 ``verify.chain.inertia_basis`` (``--fixture``: the same family from tests/basis_fixture.py, whose Y_k are the raw
 Jacobian products J_cᵀJ_c rather than chain.py's short closed forms in cos of relative angles).
 
-Per n: wall time to all bounds at the default tolerance (1e-3 for n ≥ 3) or the box budget, the boxes of the
-final partition, peak traced memory (tracemalloc), the largest relative gap over the entries not (nearly) zero,
-the largest proved bound of ρ(Ē) over the partition (inf: some box not proved, i.e. undecided there; ≥ 1 would
-mean refuted or undecided), ρ of the entrywise upper of |ΔG·Mo| (float eigenvalue, for reference), the number
-of open entries and where the time went.
+Per n, one run of the engine in decide-then-tighten mode (``decide`` on |ΔG·Mo|, the product formulation, as
+``verify.bounds`` runs it): the time and boxes to the verdict (certified: I − B̄ and τI − B̄ proved nonsingular
+M-matrices, exactly; refuted: the values attained at the witnesses (float search) already have ρ ≥ τ — the
+certificate re-checks that in arb; undecided: neither within the budget), then the time to all bounds at the
+default tolerance (1e-3 for n ≥ 3) or the box budget, the boxes of the final partition, peak traced memory
+(tracemalloc), the largest relative gap over the entries not (nearly) zero, ρ of the entrywise upper B̄ and of
+the attained lower of |ΔG·Mo| (float eigenvalues: the margin of the verdict is how far ρ(B̄) is below τ, or
+ρ(lower) above it), the number of open entries and where the time went.
 
 Run by hand: ``PYTHONPATH=. python bench/scale.py [--budget B] [--n 2 3 4] [--fixture] [--q-only]``.
 """
@@ -28,7 +31,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 
 from basis_fixture import scale_family  # noqa: E402
 
-from verify.bnb import bound_basis  # noqa: E402
+from verify.bnb import bound_basis, is_m_matrix_bound  # noqa: E402
+from verify.xi import safe_tau  # noqa: E402
 
 
 def family_spec(n: int):
@@ -55,21 +59,44 @@ def family(n: int, fixture: bool):
     return inertia_basis(spec.arm, spec.uncertainty), q[:, 0], q[:, 1]
 
 
+def _rho(B) -> float:
+    B = np.asarray(B, dtype=float)
+    return float(np.max(np.abs(np.linalg.eigvals(B)))) if np.all(np.isfinite(B)) else np.inf
+
+
 def run(n: int, budget: int, split: bool, fixture: bool = False) -> dict:
     basis, qlo, qhi = family(n, fixture)
+    tau = safe_tau(family_spec(n))  # the family's controller: τ = tanh(3) rounded down, as verify.bounds uses it
+    events = {}
+
+    def progress(msg: str) -> None:
+        for key in ("decided", "refuted"):
+            if key in msg and key not in events:
+                events[key] = (time.perf_counter() - t0, int(msg.split(" at ")[1].split()[0]))
+
     tracemalloc.start()
     t0 = time.perf_counter()
-    res = bound_basis(basis, qlo, qhi, max_boxes=budget, split_parameters=split)
+    res = bound_basis(basis, qlo, qhi, max_boxes=budget, split_parameters=split, progress=progress,
+                      decide=("delta_G_M_o", tau))
     seconds = time.perf_counter() - t0
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    B = res.bounds["delta_G_M_o"].upper
-    rho_upper = float(np.max(np.abs(np.linalg.eigvals(B)))) if np.all(np.isfinite(B)) else np.inf
+    B = res.bounds["delta_G_M_o"]
+    if is_m_matrix_bound(B.upper, 1.0) and is_m_matrix_bound(B.upper, tau):
+        verdict = "certified"
+    elif np.all(np.isfinite(B.lower)) and not (is_m_matrix_bound(B.lower, 1.0) and is_m_matrix_bound(B.lower, tau)):
+        verdict = "refuted"
+    else:
+        verdict = "undecided"
+    when = events.get("decided" if verdict == "certified" else "refuted", (seconds, res.boxes))
+    if verdict == "undecided":
+        when = (np.nan, res.boxes)
     open_entries = sum(int(np.sum(b.status != "closed")) for b in res.bounds.values())
     return {
-        "n": n, "p": len(basis.Y), "seconds": seconds, "boxes": res.boxes, "evaluated": res.evaluated,
-        "peak_MB": peak / 2**20, "gap": res.largest_gap(), "rho_partition": res.rho_bound,
-        "rho_upper": rho_upper, "open": open_entries, "entries": 4 * n * n, "timings": res.timings,
+        "n": n, "p": len(basis.Y), "verdict": verdict, "t_verdict": when[0], "boxes_verdict": when[1],
+        "seconds": seconds, "boxes": res.boxes, "evaluated": res.evaluated, "peak_MB": peak / 2**20,
+        "gap": res.largest_gap(), "rho_upper": _rho(B.upper), "rho_lower": _rho(B.lower), "open": open_entries,
+        "entries": 4 * n * n, "timings": res.timings,
     }
 
 
@@ -80,16 +107,18 @@ def main(argv=None):
     ap.add_argument("--q-only", action="store_true", help="split q only (no parameter splitting)")
     ap.add_argument("--fixture", action="store_true", help="the family from tests/basis_fixture.py")
     args = ap.parse_args(argv)
-    head = (f"{'n':>2} {'p':>3} {'time s':>8} {'boxes':>7} {'evals':>7} {'peak MB':>8} {'gap':>9} "
-            f"{'ρ(Ē) part.':>10} {'ρ(B̄)':>7} {'open':>8}  where the time went (s)")
+    print(f"τ = {safe_tau(family_spec(2))!r}; budget {args.budget} boxes; "
+          f"load average {os.getloadavg()[0]:.2f} at the start", flush=True)
+    head = (f"{'n':>2} {'p':>3} {'verdict':>10} {'t verdict':>9} {'boxes':>6} {'ρ(B̄)':>7} {'ρ(low)':>7} "
+            f"{'t all s':>8} {'boxes':>7} {'peak MB':>8} {'gap':>9} {'open':>8}  where the time went (s)")
     print(head, flush=True)
     for n in args.n:
         r = run(n, args.budget, not args.q_only, args.fixture)
-        t = r["timings"]
-        where = ", ".join(f"{k} {v:.1f}" for k, v in t.items())
-        print(f"{r['n']:>2} {r['p']:>3} {r['seconds']:>8.1f} {r['boxes']:>7} {r['evaluated']:>7} "
-              f"{r['peak_MB']:>8.1f} {r['gap']:>9.2e} {r['rho_partition']:>10.3f} {r['rho_upper']:>7.3f} "
-              f"{r['open']:>3}/{r['entries']:<4}  {where}", flush=True)
+        where = ", ".join(f"{k} {v:.1f}" for k, v in r["timings"].items())
+        print(f"{r['n']:>2} {r['p']:>3} {r['verdict']:>10} {r['t_verdict']:>9.1f} {r['boxes_verdict']:>6} "
+              f"{r['rho_upper']:>7.3f} {r['rho_lower']:>7.3f} {r['seconds']:>8.1f} {r['boxes']:>7} "
+              f"{r['peak_MB']:>8.1f} {r['gap']:>9.2e} {r['open']:>3}/{r['entries']:<4}  {where}", flush=True)
+    print(f"load average {os.getloadavg()[0]:.2f} at the end", flush=True)
 
 
 if __name__ == "__main__":

@@ -391,6 +391,8 @@ def bound_basis(
         if deciding_phase:
             target = decision_targets(wit.value.reshape(4, n, n)[qi], decide[1])
             if target is None:  # the values attained already refute: tighten for the record, or stop here
+                if progress:
+                    progress(f"round {rounds}: refuted by the values attained at {U.shape[0]} boxes")
                 if stop is not None:
                     break
                 deciding_phase = False
