@@ -208,9 +208,13 @@ def test_bounds_below_values_in_the_box_are_refuted_at_a_point(chain_doc):
     kept = [arm.names.index(x) for x in chain_doc["box"]["parameters"]["names"]]
     ev = checkchain.BoxEvaluator(arm, kept)
     part = chain_doc["proof"]["partition"]
-    boxes = [(b, ([a for a, _ in q], [h for _, h in q], [a for a, _ in p], [h for _, h in p]))
-             for b, (q, p) in enumerate(zip(part["q"], part["delta_pi"]))]
     targets = {name: (0.5 * np.asarray(chain_doc["bounds"][name]["lower"])).tolist() for name in check.MATRIX_BOUNDS}
+    # in the order examine() uses: the boxes holding a witness first (M⁻¹ is large there)
+    q, pi = np.asarray(part["q"], dtype=float), np.asarray(part["delta_pi"], dtype=float)
+    box_upper = {name: np.asarray(part["upper"][name], dtype=float) for name in check.MATRIX_BOUNDS}
+    boxes = [(int(b), ([a for a, _ in part["q"][b]], [h for _, h in part["q"][b]], [a for a, _ in part["delta_pi"][b]],
+                       [h for _, h in part["delta_pi"][b]]))
+             for b in checkchain._order(chain_doc, q, pi, box_upper, targets)]
     res = checkchain.reprove(ev, boxes, targets, inside=lambda z: True)
     assert set(res["refuted"]) | set(res["unproved"]) == set(targets_entries(targets))
     assert {("M_inv", i, j) for i in range(2) for j in range(2)} <= set(res["refuted"])

@@ -99,6 +99,13 @@ class BoxEvaluator:
 
         where EG = Σ_k δπ_k (A_k G) is exact in δπ (its enclosure is the linear sup Σ_k Δπ_k|A_k G| about the
         centre), tighter than E times G; only the second-order terms pay for the products of balls.
+
+        Also returned, one order further: with R·E = E·R and (I + E)⁻¹ = I − E + E²R,
+
+            ΔG·Mo = −E + E² − E·E²·R,   ΔG = −EG + E²·G − E·E²·R·G,
+
+        where E² = Σ_k Σ_l δπ_k δπ_l A_k A_l is summed per pair k ≤ l before widening (:func:`_square`), so its
+        cancellations in δπ are kept; the remainder is third order. Both forms enclose the same values.
         """
         n = self.n
         Mo = _sum(self.pi0, Y, n)
@@ -109,16 +116,20 @@ class BoxEvaluator:
         R = _inv_near_identity(E, n)
         DGMo = E * R * E - E
         DG = E * R * EG - EG
-        return Mo, G, G + DG, DGMo, DG
+        E2 = _square(dpi, A, n)
+        E3R = E * E2 * R
+        second = {"delta_G_M_o": E2 - E - E3R, "delta_G": E2 * G - EG - E3R * G}
+        return Mo, G, G + DG, DGMo, DG, second
 
     def point(self, q, dpi) -> dict[str, arb_mat]:
         """All four matrices and Mo at one point (or directly over balls) q_2..q_n, δπ."""
         n = self.n
         Y, _ = self._basis(q)
-        Mo, _, Minv, DGMo, DG = self._core(Y, dpi)
+        Mo, _, Minv, DGMo, DG, second = self._core(Y, dpi)
         absDG = arb_mat(_abs_mat(DG, n))
         absMo = arb_mat(_abs_mat(Mo, n))
-        return {"M_o": Mo, "M_inv": Minv, "delta_G": DG, "delta_G_M_o": DGMo, "abs_delta_G_abs_M_o": absDG * absMo}
+        return {"M_o": Mo, "M_inv": Minv, "delta_G": DG, "delta_G_M_o": DGMo, "abs_delta_G_abs_M_o": absDG * absMo,
+                "second": second}
 
     def uppers(self, qlo, qhi, plo, phi, targets=None, entries=None):
         """Upper bounds (exact arbs) of every |entry| over the box, and a split score per variable.
@@ -162,15 +173,28 @@ class BoxEvaluator:
         up = _uppers_of(direct, n)
         if plain is None:  # the plain evaluation again, with the mean-value enclosure of G over Q
             try:
-                Mo_, _, Minv_, DGMo_, DG_ = self._core(Y, P, G)
+                Mo_, _, Minv_, DGMo_, DG_, second_ = self._core(Y, P, G)
                 plain = _uppers_of({"M_o": Mo_, "M_inv": Minv_, "delta_G": DG_, "delta_G_M_o": DGMo_,
-                                    "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG_, n)) * arb_mat(_abs_mat(Mo_, n))}, n)
+                                    "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG_, n)) * arb_mat(_abs_mat(Mo_, n)),
+                                    "second": second_}, n)
             except ZeroDivisionError:
                 pass
         if plain is not None:
             up = {name: [[_min(a, b) for a, b in zip(ra, rb, strict=True)] for ra, rb in zip(up[name], plain[name],
                                                                                               strict=True)]
                   for name in MATRIX_BOUNDS}
+        try:
+            sand = _sandwich(_uppers_of(self.point(qc, P), n), G, Y, dY, dMo, dq, P, n)
+        except ZeroDivisionError:
+            sand = None
+        if sand is not None:
+            for name, M in sand.items():
+                up[name] = [[_min(up[name][i][j], M[i, j]) for j in range(n)] for i in range(n)]
+            absMo = _abs_mat(Mo, n)
+            prod = [[sum((up["delta_G"][i][k] * absMo[k][j] for k in range(n)), arb(0)).abs_upper()
+                     for j in range(n)] for i in range(n)]
+            up["abs_delta_G_abs_M_o"] = [[_min(a, b) for a, b in zip(ra, rb, strict=True)]
+                                         for ra, rb in zip(up["abs_delta_G_abs_M_o"], prod, strict=True)]
         if targets is not None and not _failing(up, targets, n, entries):
             return up, None
         dz = dq + dp
@@ -292,7 +316,92 @@ def _min(a: arb, b: arb) -> arb:
 
 
 def _uppers_of(vals: dict[str, arb_mat], n: int) -> dict[str, list[list[arb]]]:
-    return {name: [[_upper(vals[name][i, j]) for j in range(n)] for i in range(n)] for name in MATRIX_BOUNDS}
+    """|entry| uppers of the four matrices; with ``vals["second"]`` (:meth:`BoxEvaluator._core`), the smaller of
+    the two forms (and |ΔG|·|Mo| from the smaller |ΔG|)."""
+    up = {name: [[_upper(vals[name][i, j]) for j in range(n)] for i in range(n)] for name in MATRIX_BOUNDS}
+    second = vals.get("second")
+    if second is not None:
+        for name, M in second.items():
+            up[name] = [[_min(up[name][i][j], _upper(M[i, j])) for j in range(n)] for i in range(n)]
+        absMo = _abs_mat(vals["M_o"], n)
+        prod = [[sum((up["delta_G"][i][k] * absMo[k][j] for k in range(n)), arb(0)).abs_upper()
+                 for j in range(n)] for i in range(n)]
+        up["abs_delta_G_abs_M_o"] = [[_min(a, b) for a, b in zip(ra, rb, strict=True)]
+                                     for ra, rb in zip(up["abs_delta_G_abs_M_o"], prod, strict=True)]
+    return up
+
+
+def _square(dpi, A, n: int) -> arb_mat:
+    """E² for E = Σ_k δπ_k A_k: Σ_k δπ_k² A_k² + Σ_{k<l} δπ_k δπ_l (A_k A_l + A_l A_k), each pair summed first."""
+    out = arb_mat(n, n)
+    for k in range(len(A)):
+        out = out + (A[k] * A[k]) * (dpi[k] ** 2)
+        for m in range(k + 1, len(A)):
+            out = out + (A[k] * A[m] + A[m] * A[k]) * (dpi[k] * dpi[m])
+    return out
+
+
+def _upper_mat(M: arb_mat, n: int) -> arb_mat:
+    """The exact matrix of upper ends of |M_ij| (inf where unbounded)."""
+    return arb_mat([[_upper(M[i, j]) for j in range(n)] for i in range(n)])
+
+
+def _sandwich(P, G, Y, dY, dMo, dq, dpi, n: int, iterations: int = 40):
+    """Uppers of |ΔG·Mo|, |ΔG|, |M⁻¹| over a box Q × Π' by the mean-value theorem in q through E = Mo⁻¹δM.
+
+    F = M⁻¹δM = (I + E)⁻¹E has ∂F/∂q_v = (I − F)(∂E/∂q_v)(I − F) with ∂E/∂q_v = Σ_k δπ_k G(∂Y_k/∂q_v −
+    ∂Mo/∂q_v·A_k), A_k = G·Y_k, G = Mo⁻¹ over Q: so |∂F/∂q_v| ≤ (I + F*)D_v(I + F*) with
+    D_v = Σ_k |δπ_k|·|∂A_k/∂q_v| — no difference of two large terms, as ∂(ΔG·Mo) has. With P ≥ |F| at q_c over
+    Π' and h_v ≥ |q_v − q_c,v|, φ(U) = P + Σ_v h_v (I + U)D_v(I + U) satisfies F* ≤ φ(F*), and if φ(U) < U
+    for a finite U ≥ 0 then F* ≤ φ(U): on the box shrunk about q_c by t ∈ [0, 1] the sup f(t) of |F| starts at
+    f(0) ≤ P < U, is continuous while M is nonsingular (and |F| = |I − (I + E)⁻¹| grows without bound where M
+    becomes singular), and cannot reach U first since then f(t) ≤ φ(U) < U. Then ΔG = −F·G gives
+    |ΔG| ≤ F*·|G| and ≤ |ΔG(q_c)| + Σ_v h_v ((I + F*)D_v(I + F*)|G| + F*|G ∂Mo/∂q_v G|), and |M⁻¹| ≤ |G| + |ΔG|.
+
+    ``P`` are the uppers at (q_c, Π') (:func:`_uppers_of`); ``G`` encloses Mo⁻¹ over Q; ``Y``, ``dY``, ``dMo``
+    over Q; ``dq`` balls around 0 containing Q − q_c; ``dpi`` the parameter box. None when φ(U) < U fails.
+    """
+    d = len(dq)
+    I = _identity(n)
+    A = [G * Yk for Yk in Y]
+    w = [b.abs_upper() for b in dpi]
+    h = [b.abs_upper() for b in dq]
+    D = []
+    for v in range(d):
+        Dv = arb_mat(n, n)
+        for k in range(len(Y)):
+            Dv = Dv + _upper_mat(G * (dY[v][k] - dMo[v] * A[k]), n) * w[k]
+        D.append(_upper_mat(Dv, n))
+    Pm = arb_mat(P["delta_G_M_o"])
+
+    def phi(U):
+        IU = I + U
+        out = Pm
+        for v in range(d):
+            out = out + IU * D[v] * IU * h[v]
+        return _upper_mat(out, n)
+
+    def finite(U):
+        return all(U[i, j].is_finite() for i in range(n) for j in range(n))
+
+    U = Pm
+    for _ in range(iterations):
+        U = phi(U)
+        if not finite(U):
+            return None
+    cand = _upper_mat(U * arb(1 + 2.0**-30) + arb(2.0**-1000), n)
+    F = phi(cand)
+    if not (finite(F) and all(F[i, j] < cand[i, j] for i in range(n) for j in range(n))):
+        return None
+    aG = _upper_mat(G, n)
+    IF = I + F
+    mv = arb_mat(P["delta_G"])
+    for v in range(d):
+        mv = mv + (IF * D[v] * IF * aG + F * _upper_mat(G * dMo[v] * G, n)) * h[v]
+    dG = _upper_mat(F * aG, n)
+    mv = _upper_mat(mv, n)
+    dG = arb_mat([[_min(dG[i, j], mv[i, j]) for j in range(n)] for i in range(n)])
+    return {"delta_G_M_o": F, "delta_G": dG, "M_inv": _upper_mat(aG + dG, n)}
 
 
 def _failing(up, targets, n: int, entries=None) -> list[tuple[str, int, int]]:
