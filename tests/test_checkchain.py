@@ -224,6 +224,24 @@ def test_bounds_below_values_in_the_box_are_refuted_at_a_point(chain_doc):
         assert abs(value) > arb(targets[name][i][j])
 
 
+def test_mirrored_partition_needs_a_symmetric_box(chain_doc):
+    """The shipped arm has q2 ∈ [−π, π]: the engine bounds q2 ≥ 0 only (M(−q) = M(q)) and says so; the checker
+    accepts that (the honest certificate is re-proved above) but not for a box that is not symmetric, and not
+    without the flag (the half alone does not cover the box)."""
+    assert chain_doc["proof"]["partition"]["mirror"] is True
+    assert min(q[0][0] for q in chain_doc["proof"]["partition"]["q"]) == 0.0
+    d = copy.deepcopy(chain_doc)
+    del d["proof"]["partition"]["mirror"]
+    failures, _ = checkchain.examine(seal({k: v for k, v in d.items() if k != "sha256"}))
+    assert any("does not cover the box" in f for f in failures)
+    d = copy.deepcopy(chain_doc)
+    d["box"]["q"][0][1] = 3.0  # an asymmetric range in the spec and the box alike
+    d["spec"]["uncertainty"]["q2"][1] = 3.0
+    d["spec_sha256"] = check._spec_hash(d["spec"])
+    failures, _ = checkchain.examine(seal({k: v for k, v in d.items() if k != "sha256"}))
+    assert any("mirror needs a symmetric box.q" in f for f in failures)
+
+
 def test_removed_partition_box_is_rejected(chain_doc):
     d = copy.deepcopy(chain_doc)
     part = d["proof"]["partition"]

@@ -180,3 +180,23 @@ def test_decide_mode_ends_decided_and_sound():
     vals = en.point_values(basis, q, d * basis.pi_radius)
     for k in en.QUANTITIES:
         assert np.all(np.abs(vals[k]) <= np.asarray(res.bounds[k].upper) * (1 + SLACK)), k
+
+
+def test_mirror_halves_the_box_and_its_uppers_hold_on_the_whole_box():
+    """M(−q) = M(q) (checked here at random points), so bounding q2 ≥ 0 of a symmetric Q bounds all of Q: the
+    mirrored run's uppers hold at random points with q2 < 0 too, and an asymmetric Q is refused."""
+    basis, qlo, qhi = _example_basis("arm3")
+    rng = np.random.default_rng(37)
+    q = rng.uniform(qlo, qhi, (200, qlo.size))
+    assert np.array_equal(en.basis_values(basis, q), en.basis_values(basis, -q))
+    sub = np.array([0.8, 0.8])
+    res = bound_basis(basis, -sub, sub, max_boxes=300, mirror=True, polish=False)
+    assert np.all(res.partition.qlo[:, 0] >= 0.0) and res.partition.to_json()["mirror"] is True
+    q = rng.uniform(-sub, sub, (3000, 2))
+    q[:1500, 0] = -np.abs(q[:1500, 0])  # half in the mirrored half, which no box covers
+    d = rng.choice([-1.0, 1.0], (3000, basis.pi_radius.size)) * basis.pi_radius
+    vals = en.point_values(basis, q, d)
+    for k in en.QUANTITIES:
+        assert np.all(np.abs(vals[k]) <= np.asarray(res.bounds[k].upper) * (1 + SLACK)), k
+    with pytest.raises(ValueError, match="symmetric"):
+        bound_basis(basis, np.array([-0.8, 0.0]), sub, max_boxes=10, mirror=True)

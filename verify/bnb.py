@@ -58,18 +58,23 @@ class Partition:
     phi: np.ndarray
     upper: dict[str, np.ndarray]  # name -> (B, n, n)
     rho: np.ndarray  # (B,) proved bound of ρ(Ē_c) per box
+    mirror: bool = False  # the boxes cover Q ∩ {q2 ≥ 0} only; M(−q) = M(q) and Q = −Q give the rest
 
     def __len__(self) -> int:
         return self.qlo.shape[0]
 
     def to_json(self) -> dict:
-        """JSON-able data: boxes as [lo, hi] floats per dimension, enclosures as upper floats."""
-        return {
+        """JSON-able data: boxes as [lo, hi] floats per dimension, enclosures as upper floats (``mirror``: true
+        when the boxes cover the half q2 ≥ 0 of a symmetric Q only)."""
+        out = {
             "q": np.stack([self.qlo, self.qhi], axis=-1).tolist(),
             "delta_pi": np.stack([self.plo, self.phi], axis=-1).tolist(),
             "upper": {k: v.tolist() for k, v in self.upper.items()},
             "rho": self.rho.tolist(),
         }
+        if self.mirror:
+            out["mirror"] = True
+        return out
 
 
 @dataclass
@@ -299,6 +304,7 @@ def bound_basis(
     polish: bool = True,
     stop: Callable[[dict[str, np.ndarray]], bool] | None = None,
     decide: tuple[str, float] | None = None,
+    mirror: bool = False,
     progress: Callable[[str], None] | None = None,
 ) -> EngineResult:
     """Bounds of the four matrices of an inertia basis over Q × Π, with the proving partition.
@@ -330,6 +336,11 @@ def bound_basis(
         :func:`decision_targets` (or where some upper is not finite yet); once decided, or once the attained
         values refute (ρ of the witness values ≥ τ), tighten every entry to ``rel_tol`` within ``max_boxes``.
         With ``stop`` also given, a refutation ends the run at once (as ``stop`` ends it once decided).
+    mirror : bool
+        Bound over Q ∩ {q2 ≥ 0} only: for a planar chain M(−q) = M(q) (M depends on q through cosines of sums
+        of relative angles), so when Q = −Q every q of Q has its mirror image in that half with the same four
+        matrices, and the sup over it is the sup over Q: half the boxes. Needs qlo = −qhi exactly (ValueError
+        otherwise); witnesses may lie anywhere in Q.
     progress : callable, optional
         Called with a short message each round.
     """
@@ -343,6 +354,10 @@ def bound_basis(
     dpi = np.asarray(basis.pi_radius, dtype=float)
 
     BQlo, BQhi = qlo[None].copy(), qhi[None].copy()
+    if mirror:
+        if not np.array_equal(qlo, -qhi):
+            raise ValueError(f"mirror needs a symmetric q box, got {qlo.tolist()} .. {qhi.tolist()}")
+        BQlo[0, 0] = 0.0
     BPlo, BPhi = -dpi[None].copy(), dpi[None].copy()
     clock = {"enclose": 0.0, "witnesses": 0.0, "polish": 0.0, "arb": 0.0}
 
@@ -446,7 +461,11 @@ def bound_basis(
             with np.errstate(invalid="ignore"):  # inf − inf on unproved boxes: NaN, which splits q below
                 qcost = U[chosen, e_star] - Upt[chosen, e_star]
                 pcost = Upt[chosen, e_star] - wit.value[e_star]
-            want_q = ~(qcost < pcost) | ~proved
+            # A box not proved yet: if the point form at its centre q is finite, the width of Q is the trouble
+            # (split q); if not, ρ(Ē_c) < 1 fails even at one q (near the stretched-out arm, ρ(Ē) ≈ 0.93 at
+            # q = 0 for arm4) and only a smaller parameter box helps.
+            centre_ok = np.all(np.isfinite(Upt[chosen]), axis=1)
+            want_q = np.where(proved, ~(qcost < pcost), centre_ok)
             qdim = np.argmax(qs, axis=1)
             pdim = d + np.argmax(np.where(dpi > 0, (BPhi[chosen] - BPlo[chosen]) * importance, -1.0), axis=1)
             dim = np.where(want_q, qdim, pdim)
@@ -509,7 +528,7 @@ def bound_basis(
         bounds[name] = MatrixBound(tuple(rows_))
     part = Partition(BQlo, BQhi, BPlo, BPhi,
                      {name: U[:, i * n * n:(i + 1) * n * n].reshape(-1, n, n) for i, name in enumerate(QUANTITIES)},
-                     rho)
+                     rho, mirror)
     total = time.perf_counter() - t0
     clock["pool"] = total - sum(clock.values())
     return EngineResult(bounds, part, evaluated, total, rel, clock)
@@ -532,5 +551,6 @@ def bound_spec(spec: Spec, rel_tol: float | None = None, scale: float = 1.0,
         basis = dataclasses.replace(basis, pi_radius=np.nextafter(basis.pi_radius * scale, np.inf))
     q = np.asarray(spec.uncertainty.q, dtype=float)
     settings = spec.bounds
+    # verify.chain builds M from cosines of sums of relative angles: M(−q) = M(q), so a symmetric Q needs half
     return bound_basis(basis, q[:, 0], q[:, 1], rel_tol=rel_tol, max_boxes=settings.max_boxes, progress=progress,
-                       stop=stop, decide=decide)
+                       stop=stop, decide=decide, mirror=bool(np.array_equal(q[:, 0], -q[:, 1])))

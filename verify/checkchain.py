@@ -718,6 +718,14 @@ def examine(doc) -> tuple[list[str], dict]:
     # that the partition covers the stored root
     radius = np.asarray(doc["box"]["parameters"]["radius"], dtype=float)
     root_lo = np.concatenate([np.asarray(doc["box"]["q"], dtype=float)[:, 0], -radius])
+    if doc["proof"]["partition"].get("mirror") is True:
+        # Own model: ChainArm.basis builds every Y_k from cos(θ_k − θ_l), θ_k − θ_l a sum of q's, so Y_k(−q) =
+        # Y_k(q) and all four matrices are even in q; with box.q = −box.q every q has its mirror image in
+        # q2 ≥ 0, and covering that half covers the box.
+        qs = np.asarray(doc["box"]["q"], dtype=float)
+        r.require(bool(np.array_equal(qs[:, 0], -qs[:, 1])), f"proof.partition.mirror needs a symmetric box.q, "
+                                                           f"got {doc['box']['q']}")
+        root_lo[0] = 0.0
     root_hi = np.concatenate([np.asarray(doc["box"]["q"], dtype=float)[:, 1], radius])
     ok, why = covers(np.concatenate([q[..., 0], pi[..., 0]], axis=1), np.concatenate([q[..., 1], pi[..., 1]], axis=1),
                      root_lo, root_hi)
