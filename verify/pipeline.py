@@ -106,9 +106,19 @@ def certify_chain(
                         decide=(xi.SOUND_BOUND["product"], xi.safe_tau(spec)))
     infinite = [name for name, b in result.bounds.items() if not np.all(np.isfinite(b.upper))]
     if infinite:  # as the two-link engine: nothing sound to write
+        from .bnb import is_m_matrix_bound
+
+        # The attained values (arb lowers at witnesses in the box) need no upper: say so when they refute.
+        lower = np.asarray(result.bounds[xi.SOUND_BOUND["product"]].lower, dtype=float)
+        tau = xi.safe_tau(spec)
+        refuted = bool(np.all(np.isfinite(lower))) and not (is_m_matrix_bound(lower, 1.0)
+                                                            and is_m_matrix_bound(lower, tau))
+        why = (" The values attained at the witnesses already refute the product formulation (tau I - lower(sup "
+               "|dG Mo|) is no nonsingular M-matrix: not certifiable by it), but a certificate needs every upper."
+               if refuted else "")
         raise BoundsError(f"n-link engine: {', '.join(infinite)} not bounded on every box within max_boxes = "
                           f"{spec.bounds.max_boxes} (rho(E) < 1 not proved everywhere): no sound certificate; "
-                          "narrow the q ranges or the box, or raise bounds.max_boxes")
+                          f"narrow the q ranges or the box, or raise bounds.max_boxes.{why}")
     basis = inertia_basis(spec.arm, spec.uncertainty)
     say("xi: M-matrix and positive-definiteness certificates")
     doc = {
