@@ -39,7 +39,7 @@ from .bounds import MatrixBound, ScalarBound
 from .enclose import QUANTITIES, arb_values, basis_values, enclose, point_values
 from .spec import Spec
 
-__all__ = ["Partition", "EngineResult", "bound_basis", "bound_spec", "decides", "decision_targets",
+__all__ = ["Partition", "EngineResult", "bound_basis", "bound_certificate", "bound_spec", "decides", "decision_targets",
            "default_rel_tol", "is_m_matrix_bound"]
 
 
@@ -554,3 +554,12 @@ def bound_spec(spec: Spec, rel_tol: float | None = None, scale: float = 1.0,
     # verify.chain builds M from cosines of sums of relative angles: M(−q) = M(q), so a symmetric Q needs half
     return bound_basis(basis, q[:, 0], q[:, 1], rel_tol=rel_tol, max_boxes=settings.max_boxes, progress=progress,
                        stop=stop, decide=decide, mirror=bool(np.array_equal(q[:, 0], -q[:, 1])))
+
+
+def bound_certificate(spec: Spec, rel_tol: float | None = None, progress: Callable[[str], None] | None = None):
+    """The engine as the certificate runs it (:func:`verify.pipeline.certify_chain`, and ``verify.check
+    --rederive`` to reproduce it): decide, then tighten, on sup|ΔG·Mo| — the product formulation's B, entrywise
+    ≤ the separated one's, so it decides whenever separated could — at the controller's τ."""
+    from .xi import SOUND_BOUND, safe_tau  # the formulations' B and τ (imported late: xi is heavy)
+
+    return bound_spec(spec, rel_tol=rel_tol, progress=progress, decide=(SOUND_BOUND["product"], safe_tau(spec)))

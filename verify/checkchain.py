@@ -757,16 +757,16 @@ def summary(info: dict) -> str:
 
 
 def rederive(doc) -> list[str]:
-    """``--rederive``: the producer's engine again (:func:`verify.bnb.bound_spec`, CasADi); every stored
-    upper must be at least the recomputed one."""
-    from .bnb import bound_spec  # the producer: only for this optional check
+    """``--rederive``: the producer's engine again, as the certificate ran it (:func:`verify.bnb.bound_certificate`,
+    CasADi); every stored upper must be at least the recomputed one."""
+    from .bnb import bound_certificate  # the producer: only for this optional check
     from .spec import SpecError, spec_from_dict
 
     try:
         spec = spec_from_dict(doc["spec"])
     except SpecError as exc:
         return [f"spec: {exc}"]
-    fresh = bound_spec(spec)
+    fresh = bound_certificate(spec)
     out = []
     for name, b in fresh.bounds.items():
         stored, ours = doc["bounds"][name]["upper"], np.asarray(b.upper, dtype=float)

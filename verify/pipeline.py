@@ -91,7 +91,7 @@ def certify_chain(
     import numpy as np
 
     from . import margin
-    from .bnb import bound_spec
+    from .bnb import bound_certificate
     from .bounds import BoundsError
     from .chain import inertia_basis
 
@@ -100,10 +100,7 @@ def certify_chain(
                         "for the paper's two-link arm only (use product or separated, or leave it out)")
     say = progress or (lambda _msg: None)
     say("worst-case bounds over the box (n-link engine)")
-    # Decide, then tighten: split where sup|ΔG·Mo| keeps the product formulation from being decided first (its
-    # B is entrywise ≤ the separated one's, so it decides whenever separated could), then tighten all entries.
-    result = bound_spec(spec, rel_tol=rel_tol, progress=lambda m: say(f"bounds: {m}"),
-                        decide=(xi.SOUND_BOUND["product"], xi.safe_tau(spec)))
+    result = bound_certificate(spec, rel_tol=rel_tol, progress=lambda m: say(f"bounds: {m}"))
     infinite = [name for name, b in result.bounds.items() if not np.all(np.isfinite(b.upper))]
     if infinite:  # as the two-link engine: nothing sound to write
         from .bnb import is_m_matrix_bound
