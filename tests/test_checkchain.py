@@ -208,9 +208,13 @@ def test_bounds_below_values_in_the_box_are_refuted_at_a_point(chain_doc):
     kept = [arm.names.index(x) for x in chain_doc["box"]["parameters"]["names"]]
     ev = checkchain.BoxEvaluator(arm, kept)
     part = chain_doc["proof"]["partition"]
-    boxes = [(b, ([a for a, _ in q], [h for _, h in q], [a for a, _ in p], [h for _, h in p]))
-             for b, (q, p) in enumerate(zip(part["q"], part["delta_pi"]))]
     targets = {name: (0.5 * np.asarray(chain_doc["bounds"][name]["lower"])).tolist() for name in check.MATRIX_BOUNDS}
+    # in the order examine() uses: the boxes holding a witness first (M⁻¹ is large there)
+    q, pi = np.asarray(part["q"], dtype=float), np.asarray(part["delta_pi"], dtype=float)
+    box_upper = {name: np.asarray(part["upper"][name], dtype=float) for name in check.MATRIX_BOUNDS}
+    boxes = [(int(b), ([a for a, _ in part["q"][b]], [h for _, h in part["q"][b]], [a for a, _ in part["delta_pi"][b]],
+                       [h for _, h in part["delta_pi"][b]]))
+             for b in checkchain._order(chain_doc, q, pi, box_upper, targets)]
     res = checkchain.reprove(ev, boxes, targets, inside=lambda z: True)
     assert set(res["refuted"]) | set(res["unproved"]) == set(targets_entries(targets))
     assert {("M_inv", i, j) for i in range(2) for j in range(2)} <= set(res["refuted"])
@@ -218,6 +222,24 @@ def test_bounds_below_values_in_the_box_are_refuted_at_a_point(chain_doc):
         d = len(chain_doc["box"]["q"])
         value = ev.point([arb(v) for v in z[:d]], [arb(v) for v in z[d:]])[name][i, j]
         assert abs(value) > arb(targets[name][i][j])
+
+
+def test_mirrored_partition_needs_a_symmetric_box(chain_doc):
+    """The shipped arm has q2 ∈ [−π, π]: the engine bounds q2 ≥ 0 only (M(−q) = M(q)) and says so; the checker
+    accepts that (the honest certificate is re-proved above) but not for a box that is not symmetric, and not
+    without the flag (the half alone does not cover the box)."""
+    assert chain_doc["proof"]["partition"]["mirror"] is True
+    assert min(q[0][0] for q in chain_doc["proof"]["partition"]["q"]) == 0.0
+    d = copy.deepcopy(chain_doc)
+    del d["proof"]["partition"]["mirror"]
+    failures, _ = checkchain.examine(seal({k: v for k, v in d.items() if k != "sha256"}))
+    assert any("does not cover the box" in f for f in failures)
+    d = copy.deepcopy(chain_doc)
+    d["box"]["q"][0][1] = 3.0  # an asymmetric range in the spec and the box alike
+    d["spec"]["uncertainty"]["q2"][1] = 3.0
+    d["spec_sha256"] = check._spec_hash(d["spec"])
+    failures, _ = checkchain.examine(seal({k: v for k, v in d.items() if k != "sha256"}))
+    assert any("mirror needs a symmetric box.q" in f for f in failures)
 
 
 def test_removed_partition_box_is_rejected(chain_doc):
