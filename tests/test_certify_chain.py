@@ -107,3 +107,56 @@ def test_an_unproved_box_gives_no_certificate():
     spec = _small(load_spec("examples/nlink/arm4.toml"), 2)
     with pytest.raises(BoundsError, match="not bounded on every box"):
         certify_chain(spec, with_max_uncertainty=False)
+
+
+def _family_text(n: int, max_boxes: int) -> str:
+    """bench/scale.py's family (rods, payload, gravity, ±10 % masses and inertias, ±20 % payload, full q ranges)."""
+    L, m = 0.5, 2.0
+    link = f"[[arm.link]]\nlength = {L}\nmass = {m}\ncom = {L / 2}\ninertia = {m * L * L / 12!r}\n"
+    rng = ", ".join(["[-3.141592653589793, 3.141592653589793]"] * (n - 1))
+    ones = lambda v: "[" + ", ".join([str(v)] * n) + "]"  # noqa: E731
+    return (f"[arm]\ngravity = 9.81\n{link * n}[arm.payload]\nmass = 0.5\n"
+            f"[uncertainty]\nmass = {ones(0.1)}\ninertia = {ones(0.1)}\npayload = 0.2\nq = [{rng}]\n"
+            f"[controller]\nlambda = {ones(5.0)}\neta = {ones(0.01)}\ntanh_slope = 1000.0\n"
+            f"[bounds]\nmax_boxes = {max_boxes}\n")
+
+
+@pytest.mark.slow
+def test_refuted_by_attained_values_is_not_certified_without_a_certificate(tmp_path):
+    """The 5-link family: some uppers stay unbounded within 300 boxes, but the values attained at real points
+    refute (sampled ρ ≈ 1.5): the answer is NOT CERTIFIED (exit 1) with the witness, and nothing is written.
+    Each attained entry is re-evaluated with Pinocchio at its witness: it is a value the box attains."""
+    import subprocess
+    import sys
+
+    from verify.chain import inertia_basis
+    from verify.exact import m_matrix_test
+    from verify.pipeline import RefutedWithoutCertificate
+    from verify.spec import parse_spec
+
+    path = tmp_path / "family5.toml"
+    path.write_text(_family_text(5, 300))
+    spec = parse_spec(path.read_text(), str(path))
+    with pytest.raises(RefutedWithoutCertificate) as info:
+        certify_chain(spec, with_max_uncertainty=False)
+    exc = info.value
+    L = np.asarray(exc.lower, dtype=float)
+    assert not m_matrix_test(shifted_identity_minus(L.tolist(), exc.tau))[0]  # exact rationals
+    basis = inertia_basis(spec.arm, spec.uncertainty)
+    full = list(basis.names)
+    pi_o = basis.pi_nominal
+    assert len(full) == 11  # five masses, five inertias, the payload: all uncertain, all kept
+    for i in range(5):
+        for j in range(5):
+            if L[i, j] <= 0:
+                continue
+            w = np.asarray(exc.witness[i][j])
+            q_rel, dpi = w[:4], w[4:]
+            assert np.all(np.abs(dpi) <= basis.pi_radius * (1 + 1e-15))
+            value = _quantities(spec.arm, q_rel, pi_o, pi_o + dpi)["delta_G_M_o"][i, j]
+            assert L[i, j] <= value * (1 + 1e-9) + 1e-12, (i, j, L[i, j], value)
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "verify.bounds", str(path), "--check", "--no-max-uncertainty",
+                           "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 1 and proc.stdout.startswith("NOT CERTIFIED: ") and proc.stdout.count("\n") == 1
+    assert not (out / "certificate.json").exists() and "Traceback" not in proc.stderr

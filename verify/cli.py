@@ -134,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out
 
     from .bounds import BoundsError
-    from .pipeline import certify  # heavy imports after the input is known to be good
+    from .pipeline import RefutedWithoutCertificate, certify  # heavy imports after the input is known to be good
 
     show = not args.quiet and err.is_terminal
     try:
@@ -144,9 +144,12 @@ def main(argv: list[str] | None = None) -> int:
                               progress=lambda msg: status.update(msg))
         else:
             doc = certify(spec, with_max_uncertainty=not args.no_max_uncertainty)
+    except RefutedWithoutCertificate as exc:  # refuted at real points, but no certificate to write
+        print(f"NOT CERTIFIED: {exc}")
+        return EXIT["not_certified"]
     except BoundsError as exc:  # nothing sound to write: say so, write nothing
         print(f"UNDECIDED: {exc}")
-        return 1
+        return EXIT["undecided"]
     if out is not None:
         write_certificate(out / "certificate.json", doc)
     if args.check:

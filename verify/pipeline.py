@@ -5,12 +5,26 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from . import maxunc, xi
-from .bounds import BOUND_NAMES, box_of, compute_bounds
+from .bounds import BOUND_NAMES, BoundsError, box_of, compute_bounds
 from .certificate import SCHEMA_VERSION, seal, software_versions
 from .paper import PAPER_Q2_FOR_M_O
 from .spec import Spec, SpecError, paper_class_violation, spec_sha256, spec_to_dict
 
-__all__ = ["PAPER_Q2_FOR_M_O", "assemble", "certify", "certify_chain", "paper_bounds"]
+__all__ = ["PAPER_Q2_FOR_M_O", "RefutedWithoutCertificate", "assemble", "certify", "certify_chain", "paper_bounds"]
+
+
+
+class RefutedWithoutCertificate(BoundsError):
+    """The attained values refute every sound formulation (each at a real witness point of the box), but some
+    upper bound is unbounded, so no certificate can be written: the verdict is *not certified*; nothing written.
+
+    Attributes: ``lower`` the attained entries L of sup |ΔG Mo| (τI − L fails the M-matrix test), ``witness``
+    the n×n points (q2..qn, δπ) where each was attained, ``tau`` the τ of the test.
+    """
+
+    def __init__(self, message: str, lower, witness: list, tau: float):
+        super().__init__(message)
+        self.lower, self.witness, self.tau = lower, witness, tau
 
 
 def paper_bounds(spec: Spec, rel_tol: float | None = None) -> dict:
@@ -92,7 +106,6 @@ def certify_chain(
 
     from . import margin
     from .bnb import bound_certificate
-    from .bounds import BoundsError
     from .chain import inertia_basis
 
     if spec.controller.formulation in ("paper", "table1"):
@@ -110,12 +123,21 @@ def certify_chain(
         tau = xi.safe_tau(spec)
         refuted = bool(np.all(np.isfinite(lower))) and not (is_m_matrix_bound(lower, 1.0)
                                                             and is_m_matrix_bound(lower, tau))
-        why = (" The values attained at the witnesses already refute the product formulation (tau I - lower(sup "
-               "|dG Mo|) is no nonsingular M-matrix: not certifiable by it), but a certificate needs every upper."
-               if refuted else "")
-        raise BoundsError(f"n-link engine: {', '.join(infinite)} not bounded on every box within max_boxes = "
-                          f"{spec.bounds.max_boxes} (rho(E) < 1 not proved everywhere): no sound certificate; "
-                          f"narrow the q ranges or the box, or raise bounds.max_boxes.{why}")
+        limit = (f"{', '.join(infinite)} not bounded on every box within max_boxes = {spec.bounds.max_boxes} "
+                 "(rho(E) < 1 not proved everywhere)")
+        if refuted:
+            b = result.bounds[xi.SOUND_BOUND["product"]]
+            i, j = np.unravel_index(int(np.argmax(lower)), lower.shape)
+            at = ", ".join(f"{float(v):.6g}" for v in np.ravel(b.entries[i][j].witness))
+            rho = float(np.max(np.abs(np.linalg.eigvals(lower))))
+            raise RefutedWithoutCertificate(
+                f"n-link engine: the values attained at witness points of the box refute the product formulation "
+                f"and with it the separated one (|dG||Mo| >= |dG Mo|): tau I - L is no nonsingular M-matrix for L "
+                f"the attained |dG Mo| (rho(L) = {rho:.6g}, tau = {tau:.6g}; largest entry ({i + 1},{j + 1}) = "
+                f"{lower[i, j]:.6g} at (q2..qn, dpi) = ({at})). No certificate is written: {limit}.",
+                lower, [[list(map(float, e.witness)) for e in row] for row in b.entries], tau)
+        raise BoundsError(f"n-link engine: {limit}: no sound certificate; narrow the q ranges or the box, or raise "
+                          "bounds.max_boxes.")
     basis = inertia_basis(spec.arm, spec.uncertainty)
     say("xi: M-matrix and positive-definiteness certificates")
     doc = {
