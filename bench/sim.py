@@ -4,7 +4,9 @@
    CasADi CVODES (:class:`sim.ClosedLoop`) against scipy ``solve_ivp`` BDF on the same model, the same controller
    and the same tolerances written with Pinocchio (ABA plant, CRBA/RNEA nominal model: ``tests/pin_loop.py``), in
    this process. Timed: CasADi states only, CasADi whole run (+ e, s, sdot, u, K, tip on the grid, quadratures),
-   scipy states only; the largest state difference says they solved the same problem. n = 2 is the paper's arm on
+   scipy states only; the largest state difference says they solved the same problem. Beside it, scipy on the very
+   same CasADi model (the loop's right-hand side and its exact Jacobian called from solve_ivp): the issue's "same
+   model", which separates the integrator from the model evaluation. n = 2 is the paper's arm on
    its circle; n ≥ 3 a vertical rod chain with payload, friction and a sine disturbance on a minimum-jerk joint move.
 2. Batch mode: ``simulate_batch`` on random points of the box (CasADi ``map`` with threads) for n = 2..6, runs/s,
    against the same points one by one with full outputs.
@@ -94,6 +96,17 @@ def setup(n: int):
     return spec, loop, point, ref_fn, gains, build
 
 
+def scipy_same_model(loop: ClosedLoop, p: np.ndarray, rtol: float, atol: float):
+    """solve_ivp BDF on the loop's own CasADi right-hand side and its exact Jacobian (one call each per use)."""
+    from scipy.integrate import solve_ivp
+
+    jac = loop.rhs.factory("rhs_jac", ["t", "x", "p"], ["jac:xdot:x"])
+    f = lambda t, x: np.asarray(loop.rhs(t, x, p)).ravel()  # noqa: E731
+    J = lambda t, x: np.asarray(jac(t, x, p))  # noqa: E731
+    return solve_ivp(f, (0.0, float(loop.tgrid[-1])), loop.x0, method="BDF", t_eval=loop.tgrid, rtol=rtol,
+                     atol=atol, jac=J)
+
+
 def one_run(n: int, reps: int) -> None:
     spec, loop, point, ref_fn, gains, build = setup(n)
     p = loop.parameters(point)
@@ -112,13 +125,20 @@ def one_run(n: int, reps: int) -> None:
     sol = peer.solve(loop.x0, loop.tgrid, sim.rtol, sim.atol)
     t_scipy = time.perf_counter() - t0
     diff = np.abs(np.hstack([res.arrays["q"], res.arrays["qdot"]]) - sol.y.T).max()
+    t0 = time.perf_counter()
+    same = scipy_same_model(loop, p, sim.rtol, sim.atol)
+    t_same = time.perf_counter() - t0
+    diff_same = np.abs(np.hstack([res.arrays["q"], res.arrays["qdot"]]) - same.y.T).max()
     print(f"n = {n}: {loop.name} at {point.name}, {loop.tgrid.size} outputs, rtol = {sim.rtol:g}, atol = {sim.atol:g}; "
           f"build {build:.2f} s")
     print(f"  CasADi CVODES states {t_states * 1e3:7.1f} ms ({res.stats.get('nsteps')} steps); whole run "
           f"{t_whole * 1e3:7.1f} ms; scipy BDF + Pinocchio states {t_scipy * 1e3:8.1f} ms ({sol.nfev} RHS calls, "
           f"{sol.njev} Jacobians)")
     print(f"  ratio scipy/CasADi: states {t_scipy / t_states:.1f}x, whole run {t_scipy / t_whole:.1f}x "
-          f"(target >= 30x); max |state difference| = {diff:.2e}", flush=True)
+          f"(target >= 30x); max |state difference| = {diff:.2e}")
+    print(f"  scipy BDF on the same CasADi model {t_same * 1e3:8.1f} ms ({same.nfev} RHS calls, {same.njev} "
+          f"Jacobians): ratio states {t_same / t_states:.1f}x, whole run {t_same / t_whole:.1f}x; max |state "
+          f"difference| = {diff_same:.2e}", flush=True)
 
 
 def batch(n: int, samples: int, threads: int) -> None:
