@@ -1,9 +1,10 @@
 """The data flow of the package, read from the import statements (AST, no execution).
 
 spec → verify → certificate → sim → reports, and the independent checker (``verify.check``, ``verify.checkchain``,
-``verify.armball``) is a leaf: nothing imports it, and it imports none of the producer's modules (only the shared
-format, exact-arithmetic and argument modules, which are stdlib / python-flint / jsonschema only) — except
-inside the functions of the optional ``--rederive``, which re-runs the producer on purpose.
+``verify.checkcore``, ``verify.armball``) is a leaf: nothing imports it, and it imports none of the producer's
+modules (only the shared format, exact-arithmetic and argument modules, which are stdlib / python-flint /
+jsonschema only) — except inside the functions of the optional ``--rederive``, which re-runs the producer on
+purpose.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-CHECKER = {"verify.check", "verify.checkchain", "verify.armball"}
+CHECKER = {"verify.check", "verify.checkchain", "verify.checkcore", "verify.armball"}
 SHARED = {"verify.args", "verify.certificate", "verify.exact", "verify.schema"}  # what the checker may use
 REDERIVE = {"rederive", "bounds_at_rederived", "paper_procedure_at"}  # --rederive: the producer on purpose
 

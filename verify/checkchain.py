@@ -38,7 +38,7 @@ from flint import arb, arb_mat, ctx
 
 from .armball import ChainArm
 from .certificate import certificate_hash
-from .check import (
+from .checkcore import (
     MATRIX_BOUNDS,
     SOUND_BOUND,
     _check_gain_entries,
