@@ -35,10 +35,9 @@ from verify.bnb import bound_basis, is_m_matrix_bound  # noqa: E402
 from verify.xi import safe_tau  # noqa: E402
 
 
-def family_spec(n: int):
-    """The benchmark family as a spec (parsed and validated like a user's)."""
-    from verify.spec import parse_spec
-
+def family_text(n: int, max_boxes: int | None = None) -> str:
+    """The benchmark family as spec TOML: rod links, payload, gravity, ±10 % masses and inertias, ±20 % payload,
+    full joint ranges (and ``[bounds] max_boxes`` when given)."""
     L, m = 0.5, 2.0
     link = f"[[arm.link]]\nlength = {L}\nmass = {m}\ncom = {L / 2}\ninertia = {m * L * L / 12!r}\n"
     rng = ", ".join(["[-3.141592653589793, 3.141592653589793]"] * (n - 1))
@@ -46,7 +45,14 @@ def family_spec(n: int):
     text = (f"[arm]\ngravity = 9.81\n{link * n}[arm.payload]\nmass = 0.5\n"
             f"[uncertainty]\nmass = {ones(0.1)}\ninertia = {ones(0.1)}\npayload = 0.2\nq = [{rng}]\n"
             f"[controller]\nlambda = {ones(5.0)}\neta = {ones(0.01)}\ntanh_slope = 1000.0\n")
-    return parse_spec(text, f"family n={n}")
+    return text if max_boxes is None else text + f"[bounds]\nmax_boxes = {max_boxes}\n"
+
+
+def family_spec(n: int):
+    """The benchmark family as a spec (parsed and validated like a user's)."""
+    from verify.spec import parse_spec
+
+    return parse_spec(family_text(n), f"family n={n}")
 
 
 def family(n: int, fixture: bool):

@@ -111,14 +111,13 @@ def test_an_unproved_box_gives_no_certificate():
 
 def _family_text(n: int, max_boxes: int) -> str:
     """bench/scale.py's family (rods, payload, gravity, ±10 % masses and inertias, ±20 % payload, full q ranges)."""
-    L, m = 0.5, 2.0
-    link = f"[[arm.link]]\nlength = {L}\nmass = {m}\ncom = {L / 2}\ninertia = {m * L * L / 12!r}\n"
-    rng = ", ".join(["[-3.141592653589793, 3.141592653589793]"] * (n - 1))
-    ones = lambda v: "[" + ", ".join([str(v)] * n) + "]"  # noqa: E731
-    return (f"[arm]\ngravity = 9.81\n{link * n}[arm.payload]\nmass = 0.5\n"
-            f"[uncertainty]\nmass = {ones(0.1)}\ninertia = {ones(0.1)}\npayload = 0.2\nq = [{rng}]\n"
-            f"[controller]\nlambda = {ones(5.0)}\neta = {ones(0.01)}\ntanh_slope = 1000.0\n"
-            f"[bounds]\nmax_boxes = {max_boxes}\n")
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent.parent / "bench"))
+    from scale import family_text
+
+    return family_text(n, max_boxes)
 
 
 @pytest.mark.slow

@@ -119,14 +119,14 @@ def certify_chain(
         from .bnb import is_m_matrix_bound
 
         # The attained values (arb lowers at witnesses in the box) need no upper: say so when they refute.
-        lower = np.asarray(result.bounds[xi.SOUND_BOUND["product"]].lower, dtype=float)
+        b = result.bounds[xi.SOUND_BOUND["product"]]
+        lower = np.asarray(b.lower, dtype=float)
         tau = xi.safe_tau(spec)
         refuted = bool(np.all(np.isfinite(lower))) and not (is_m_matrix_bound(lower, 1.0)
                                                             and is_m_matrix_bound(lower, tau))
         limit = (f"{', '.join(infinite)} not bounded on every box within max_boxes = {spec.bounds.max_boxes} "
                  "(rho(E) < 1 not proved everywhere)")
         if refuted:
-            b = result.bounds[xi.SOUND_BOUND["product"]]
             i, j = np.unravel_index(int(np.argmax(lower)), lower.shape)
             at = ", ".join(f"{float(v):.6g}" for v in np.ravel(b.entries[i][j].witness))
             rho = float(np.max(np.abs(np.linalg.eigvals(lower))))
