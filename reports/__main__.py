@@ -24,7 +24,7 @@ from rich.console import Console
 
 from reports.content import has_gains
 from reports.data import ReportInputError, load_certificate_file, load_sim
-from verify.cli import OneLineParser, command_name, writable_dir
+from verify.args import OneLineParser, command_name, writable_dir
 from verify.spec import SpecError, load_spec, spec_sha256
 
 

@@ -19,7 +19,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from verify.cli import OneLineParser, command_name, writable_dir
+from verify.args import OneLineParser, command_name, writable_dir
 from verify.spec import SpecError, load_spec
 from verify.trust import CertificateRefused, checked_certificate
 

@@ -20,8 +20,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from verify.args import writable_dir
 from verify.certificate import MAX_JSON_DEPTH, JSONReadError, read_json
-from verify.cli import writable_dir
 from verify.spec import (
     DEFAULT_TOML,
     MAX_SAMPLES,

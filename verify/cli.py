@@ -20,7 +20,7 @@ from .args import OneLineParser, command_name, writable_dir
 from .certificate import frontier_text, maximum_text, write_certificate
 from .spec import SpecError, load_spec
 
-__all__ = ["OneLineParser", "command_name", "main", "summary", "writable_dir"]
+__all__ = ["main", "summary"]
 
 EXIT = {"certified": 0, "not_certified": 1, "undecided": 1}
 

@@ -261,7 +261,7 @@ def spec_text(chain: Chain, source: str = "URDF") -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .cli import OneLineParser
+    from .args import OneLineParser
 
     p = OneLineParser(prog="python -m verify.urdf", description=__doc__.splitlines()[0])
     p.add_argument("urdf", help="the URDF file")

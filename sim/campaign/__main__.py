@@ -16,8 +16,8 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from verify.args import OneLineParser
 from verify.certificate import write_atomic
-from verify.cli import OneLineParser
 from verify.spec import SpecError, load_spec, spec_to_dict
 from verify.trust import CertificateRefused, checked_certificate
 
