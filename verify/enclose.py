@@ -401,10 +401,92 @@ def _imul(a, b):
     return _clean(lo, hi)
 
 
+
+def _idiv(a, d):
+    """Elementwise interval quotient a / d for d > 0 (lower end of d positive; NaN/inf elsewhere)."""
+    with np.errstate(all="ignore"):
+        q = (a[0] / d[0], a[0] / d[1], a[1] / d[0], a[1] / d[1])
+        lo = _down(np.minimum(np.minimum(q[0], q[1]), np.minimum(q[2], q[3])))
+        hi = _up(np.maximum(np.maximum(q[0], q[1]), np.maximum(q[2], q[3])))
+    bad = ~(d[0] > 0)
+    return _clean(np.where(bad, -_INF, lo), np.where(bad, _INF, hi))
+
+
+def is_positive_definite(A) -> np.ndarray:
+    """Proof that every symmetric matrix of an interval matrix (B, n, n) is positive definite, (B,) bool.
+
+    Interval LDLᵀ (lower triangle): each symmetric member's exact pivots lie in the computed intervals
+    (inclusion isotonicity), so positive lower ends of every pivot prove every member positive definite.
+    """
+    lo, hi = A
+    B, n, _ = lo.shape
+    ok = np.ones(B, dtype=bool)
+    L = [[None] * n for _ in range(n)]
+    d = [None] * n
+    with np.errstate(all="ignore"):
+        for k in range(n):
+            s = (lo[:, k, k], hi[:, k, k])
+            for j in range(k):
+                s = _sub(s, _imul(_imul(L[k][j], L[k][j]), d[j]))
+            d[k] = s
+            ok &= s[0] > 0
+            for i in range(k + 1, n):
+                t = (lo[:, i, k], hi[:, i, k])
+                for j in range(k):
+                    t = _sub(t, _imul(_imul(L[i][j], L[k][j]), d[j]))
+                L[i][k] = _idiv(t, s)
+    return ok
+
+
+def _loewner_radius(Y, Mc, r):
+    """δ < 1 with −D ⪯ Σ_k δ_k Y_k ⪯ D ⪯ δ·M_c for every |δ_k| ≤ r_k and every q of the box (B,), inf if not proved.
+
+    Each Y_k(q) is the Hessian of a kinetic energy, positive semidefinite in real arithmetic; with the graph's
+    rounded constants it is only proved Y_k + ε_k I ≻ 0 (:func:`is_positive_definite`). Then, with
+    ε = Σ r_k ε_k and D = Σ r_k Y_k + 2εI: D ∓ Σ δ_k Y_k = Σ (r_k ∓ δ_k)(Y_k + ε_k I) + (2ε ∓ Σ δ_k ε_k)I ⪰ 0.
+    δ is the float generalised eigenvalue λ_max(M_c⁻¹D) widened until δM_c − D ≻ 0 is proved.
+    """
+    B, p, n, _ = Y[0].shape
+    m, rad = _midrad(Y)
+    with np.errstate(all="ignore"):
+        eps = _up(1e-9 * np.max(np.abs(m), axis=(2, 3)) + 2.0 * n * np.max(rad, axis=(2, 3)) + 1e-300)  # (B, p)
+        I = np.eye(n)
+        psd = np.ones(B, dtype=bool)
+        for k in range(p):
+            e = eps[:, k, None, None] * I
+            psd &= is_positive_definite((_down(Y[0][:, k] + e), _up(Y[1][:, k] + e)))
+        etot = _wsum_upper_b(r, eps[:, :, None])[:, 0]
+        Dlo, Dhi = _combine(r, r, Y)
+        two = _up(2.0 * etot)[:, None, None] * I
+        D = (_down(Dlo + two), _up(Dhi + two))
+        Dm, Mm = 0.5 * D[0] + 0.5 * D[1], 0.5 * Mc[0] + 0.5 * Mc[1]
+        finite = np.all(np.isfinite(Dm), axis=(1, 2)) & np.all(np.isfinite(Mm), axis=(1, 2))
+        est = np.full(B, np.inf)
+        if np.any(finite):
+            try:
+                est[finite] = np.max(np.linalg.eigvals(np.linalg.solve(Mm[finite], Dm[finite])).real, axis=1)
+            except np.linalg.LinAlgError:
+                pass
+        delta = np.full(B, np.inf)
+        for widen in (1e-6, 1e-2):
+            cand = _up(est * (1.0 + widen) + 1e-12)
+            todo = psd & np.isinf(delta) & (cand < 1.0)
+            if not np.any(todo):
+                continue
+            Z = _sub(_imul((cand[:, None, None], cand[:, None, None]), Mc), D)
+            good = todo & is_positive_definite(Z)
+            delta = np.where(good, cand, delta)
+    return delta
+
+
 def _combine(wlo: np.ndarray, whi: np.ndarray, Y) -> tuple[np.ndarray, np.ndarray]:
     """Enclosure of Σ_k w_k Y_k for w_k ∈ [wlo, whi] (B, p) and Y_k ∈ [Y] (B, p, n, n)."""
     lo, hi = _imul((wlo[:, :, None, None], whi[:, :, None, None]), Y)
     return _sum_out(lo, hi, 1)
+
+
+def _sq_up(x):
+    return _up(x * x)
 
 
 def _sub(a, b):
@@ -699,6 +781,16 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True)
         rr = np.concatenate([_up(r * r), _up(r[:, iu[0]] * r[:, iu[1]])], axis=1)
         E3 = umatmul(Ebar, umatmul(Ebar, Ebar))
         S3 = neumann_upper(Ebar, E3)[0]  # ≥ (I − Ē)⁻¹Ē³ ≥ |E³(I + E)⁻¹|
+    # The Loewner remainders (module docstring, step 6): they need δ < 1, not ρ(Ē) < 1.
+    delta = _loewner_radius(Y, _combine(wc[0], wc[1], Y), r)
+    loew = delta < 1.0
+    with np.errstate(all="ignore"):
+        inv1 = np.where(loew, _up(1.0 / _down(1.0 - delta)), _INF)  # ≥ 1/(1 − δ)
+        d2 = _up(delta * delta)
+        s_ki = np.maximum(np.diagonal(imatmul(imatmul(A, A), Gc4)[1], axis1=2, axis2=3), 0.0)  # (B, p, n)
+        alpha = np.minimum(_up(d2[:, None] * np.diagonal(Gc[1], axis1=1, axis2=2)),
+                           _sq_up(_wsum_upper_b(r, _up(np.sqrt(s_ki)))))
+    weights = {"M_inv": None, "delta_G": None, "delta_G_M_o": Mo}
     upper = {}
     for name, (P, head) in cases.items():
         P4 = (P[0][:, None], P[1][:, None])
@@ -711,6 +803,18 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True)
             quad = _wsum_upper_b(rr, _abs_upper(imatmul(pair, P4)))
             u2 = _up(_up(_up(head + lin) + quad) + umatmul(S3, _abs_upper(P)))
             upper[name] = np.minimum(upper[name], np.where(ok[:, None, None], u2, _INF))
+        with np.errstate(all="ignore"):
+            W = weights[name]
+            WP = P if W is None else imatmul(W, P)  # Wᵀ G_c W (W symmetric)
+            t_kj = np.maximum(_sum_out(*_imul(imatmul(Y, P4), AP), 2)[1], 0.0)  # (B, p, n)
+            beta = np.minimum(_up(d2[:, None] * np.diagonal(WP[1], axis1=1, axis2=2)),
+                              _sq_up(_wsum_upper_b(r, _up(np.sqrt(t_kj)))))
+            cs = _up(np.sqrt(_up(alpha[:, :, None] * beta[:, None, :])))  # ≥ √(α_i β_j)
+            u = _up(_up(head + lin) + _up(cs * inv1[:, None, None]))
+            if second:
+                u = np.minimum(u, _up(_up(_up(head + lin) + quad) + _up(_up(cs * delta[:, None, None]) * inv1[:, None, None])))
+            u = np.where(np.isnan(u), _INF, u)
+            upper[name] = np.minimum(upper[name], np.where(loew[:, None, None], u, _INF))
     # M(q, δπ) = M_c(q) + Σ_k (δπ_k − c_k) Y_k(q), |δπ_k − c_k| ≤ r_k: a mean-value set about M_c(q_m).
     parts = [(t, rad[:, i]) for i, t in enumerate(dMc)] + [((Y[0][:, k], Y[1][:, k]), r[:, k])
                                                            for k in range(r.shape[1])]
