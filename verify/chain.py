@@ -42,6 +42,8 @@ class InertiaBasis:
     pi_radius: np.ndarray       # (p,) ≥ 0: |δπ_k| ≤ pi_radius[k] is the uncertainty box (rounded up: it covers
     #                             the real box c_k·π_k)
     names: tuple[str, ...]      # e.g. "m1", "I1", ..., "m_payload"
+    fold: np.ndarray | None = None  # (p,): per entry, |graph − exact| of Y_k and of ∂Y_k/∂q for every q
+    psd: bool = False           # every exact Y_k(q) is positive semidefinite (a kinetic energy's Hessian)
 
 
 @dataclass(frozen=True)
@@ -151,8 +153,29 @@ def inertia_basis(arm: Arm, uncertainty: Uncertainty | None = None) -> InertiaBa
     nominal, radius = _pi(arm, uncertainty)
     keep = _keep(nominal, radius, lambda k: True)
     names = parameter_names(arm.n)
+    fold = _fold_bounds(arm)
     return InertiaBasis(n=arm.n, q=q_rel, Y=tuple(Y[k] for k in keep), pi_nominal=nominal[keep],
-                        pi_radius=radius[keep], names=tuple(names[k] for k in keep))
+                        pi_radius=radius[keep], names=tuple(names[k] for k in keep),
+                        fold=np.array([fold[k] for k in keep]), psd=True)
+
+
+def _fold_bounds(arm: Arm) -> list[float]:
+    """Per parameter, a bound on |Y_k,graph − Y_k| entrywise (and on the same for ∂Y_k/∂q_i), for every q.
+
+    The exact Y_k(q) = Tᵀ K T with K_ab = ℓ_a ℓ_b cos(θ_a − θ_b) (``_speed2``; T the 0/1 map q̇ ↦ ω) is a Gram
+    matrix, so positive semidefinite for every q: the property :func:`verify.enclose` needs from the *real*
+    model. The graph differs from it only in its constants, each an exact combination of the ℓ_a ℓ_b rounded
+    by CasADi's constant folding (products, and sums of like terms in ``simplify``: at most n² + 8 correctly
+    rounded operations per constant, each off by ≤ u relative), multiplied by cos, sin and 0/1 integers; so
+    |graph − exact| ≤ γ_{n²+8}·Σ_{a,b} ℓ_a ℓ_b ≤ 2(n² + 8)u·(Σ ℓ_a)², doubled here for room. Inertia terms (ω²)
+    have exact constants. ``tests/test_enclose.py`` compares the graph with an arb evaluation of the exact model.
+    """
+    n = arm.n
+    L = list(arm.lengths)
+    u = 2.0**-53
+    bound = lambda levers: 4.0 * (n * n + 8) * u * sum(abs(x) for x in levers) ** 2  # noqa: E731
+    masses = [bound(L[:i] + [link.r]) for i, link in enumerate(arm.links)]
+    return [*masses, *([0.0] * n), bound(L)]
 
 
 def coriolis_basis(arm: Arm, uncertainty: Uncertainty | None = None) -> VectorBasis:

@@ -147,7 +147,16 @@ def basis_intervals(basis, qlo: np.ndarray, qhi: np.ndarray) -> tuple[np.ndarray
     out = _IA.walk(f.program, [[(qlo[:, i], qhi[:, i]) for i in range(f.d)]])[0]
     lo = np.array([np.broadcast_to(o[0], (B,)) for o in out])
     hi = np.array([np.broadcast_to(o[1], (B,)) for o in out])
-    return _unstack(lo, f.p, f.n), _unstack(hi, f.p, f.n)
+    return _widen(basis, _unstack(lo, f.p, f.n), _unstack(hi, f.p, f.n))
+
+
+def _widen(basis, lo, hi):
+    """Enclosures of the graph widened by ``basis.fold`` (when given) into enclosures of the exact model."""
+    fold = getattr(basis, "fold", None)
+    if fold is None or not np.any(fold):
+        return lo, hi
+    w = np.asarray(fold, dtype=float).reshape(-1, 1, 1)
+    return _down(lo - w), _up(hi + w)
 
 
 def basis_jacobian_intervals(basis, qlo: np.ndarray, qhi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -159,7 +168,7 @@ def basis_jacobian_intervals(basis, qlo: np.ndarray, qhi: np.ndarray) -> tuple[n
     hi = np.array([np.broadcast_to(o[1], (B,)) for o in out]).reshape(f.d, -1, B)
     lo = np.stack([_unstack(lo[i], f.p, f.n) for i in range(f.d)], axis=1)
     hi = np.stack([_unstack(hi[i], f.p, f.n) for i in range(f.d)], axis=1)
-    return lo, hi
+    return _widen(basis, lo, hi)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -438,27 +447,38 @@ def is_positive_definite(A) -> np.ndarray:
     return ok
 
 
-def _loewner_radius(Y, Mc, r):
+def _loewner_radius(Y, Mc, r, pc=None, psd=False):
     """δ < 1 with −D ⪯ Σ_k δ_k Y_k ⪯ D ⪯ δ·M_c for every |δ_k| ≤ r_k and every q of the box (B,), inf if not proved.
 
-    Each Y_k(q) is the Hessian of a kinetic energy, positive semidefinite in real arithmetic; with the graph's
-    rounded constants it is only proved Y_k + ε_k I ≻ 0 (:func:`is_positive_definite`). Then, with
-    ε = Σ r_k ε_k and D = Σ r_k Y_k + 2εI: D ∓ Σ δ_k Y_k = Σ (r_k ∓ δ_k)(Y_k + ε_k I) + (2ε ∓ Σ δ_k ε_k)I ⪰ 0.
-    δ is the float generalised eigenvalue λ_max(M_c⁻¹D) widened until δM_c − D ≻ 0 is proved.
+    ``Mc`` encloses M_c = Σ_k pc_k Y_k (pc = π0 + c > 0, (B, p)) over the box. With ``psd`` (every exact Y_k(q)
+    positive semidefinite, the basis says so: :attr:`verify.chain.InertiaBasis.psd`), D = Σ r_k Y_k and
+    δM_c − D = Σ (δ pc_k − r_k) Y_k ⪰ 0 for δ = max_k r_k/pc_k: a bound for every q at once, with no test.
+    Otherwise Y_k + ε_k I ≻ 0 is proved (:func:`is_positive_definite`) and, with ε = Σ r_k ε_k and
+    D = Σ r_k Y_k + 2εI, D ∓ Σ δ_k Y_k = Σ (r_k ∓ δ_k)(Y_k + ε_k I) + (2ε ∓ Σ δ_k ε_k)I ⪰ 0. In both cases the
+    float generalised eigenvalue λ_max(M_c⁻¹D), widened, is kept where δM_c − D ≻ 0 is proved (it is tighter;
+    the proof needs a narrow box, as the interval hull of an ill-conditioned M_c soon holds singular members).
     """
     B, p, n, _ = Y[0].shape
     m, rad = _midrad(Y)
+    I = np.eye(n)
+    delta = np.full(B, np.inf)
     with np.errstate(all="ignore"):
-        eps = _up(1e-9 * np.max(np.abs(m), axis=(2, 3)) + 2.0 * n * np.max(rad, axis=(2, 3)) + 1e-300)  # (B, p)
-        I = np.eye(n)
-        psd = np.ones(B, dtype=bool)
-        for k in range(p):
-            e = eps[:, k, None, None] * I
-            psd &= is_positive_definite((_down(Y[0][:, k] + e), _up(Y[1][:, k] + e)))
-        etot = _wsum_upper_b(r, eps[:, :, None])[:, 0]
-        Dlo, Dhi = _combine(r, r, Y)
-        two = _up(2.0 * etot)[:, None, None] * I
-        D = (_down(Dlo + two), _up(Dhi + two))
+        if psd:
+            ok = np.all(pc > 0, axis=1)
+            ratio = np.max(_up(r / _down(np.where(pc > 0, pc, 1.0))), axis=1)
+            delta = np.where(ok, ratio, np.inf)
+            D = _combine(r, r, Y)
+            test = np.ones(B, dtype=bool)
+        else:
+            eps = _up(1e-9 * np.max(np.abs(m), axis=(2, 3)) + 2.0 * n * np.max(rad, axis=(2, 3)) + 1e-300)  # (B, p)
+            test = np.ones(B, dtype=bool)
+            for k in range(p):
+                e = eps[:, k, None, None] * I
+                test &= is_positive_definite((_down(Y[0][:, k] + e), _up(Y[1][:, k] + e)))
+            etot = _wsum_upper_b(r, eps[:, :, None])[:, 0]
+            Dlo, Dhi = _combine(r, r, Y)
+            two = _up(2.0 * etot)[:, None, None] * I
+            D = (_down(Dlo + two), _up(Dhi + two))
         Dm, Mm = 0.5 * D[0] + 0.5 * D[1], 0.5 * Mc[0] + 0.5 * Mc[1]
         finite = np.all(np.isfinite(Dm), axis=(1, 2)) & np.all(np.isfinite(Mm), axis=(1, 2))
         est = np.full(B, np.inf)
@@ -467,15 +487,15 @@ def _loewner_radius(Y, Mc, r):
                 est[finite] = np.max(np.linalg.eigvals(np.linalg.solve(Mm[finite], Dm[finite])).real, axis=1)
             except np.linalg.LinAlgError:
                 pass
-        delta = np.full(B, np.inf)
         for widen in (1e-6, 1e-2):
             cand = _up(est * (1.0 + widen) + 1e-12)
-            todo = psd & np.isinf(delta) & (cand < 1.0)
+            todo = test & (cand < np.minimum(delta, 1.0))
             if not np.any(todo):
                 continue
             Z = _sub(_imul((cand[:, None, None], cand[:, None, None]), Mc), D)
             good = todo & is_positive_definite(Z)
             delta = np.where(good, cand, delta)
+            test &= ~good
     return delta
 
 
@@ -556,8 +576,8 @@ def enclose(basis, qlo: np.ndarray, qhi: np.ndarray, plo: np.ndarray | None = No
             lo, hi = _down(lo + t[0]), _up(hi + t[1])
         Y = (np.maximum(Y[0], lo), np.minimum(Y[1], hi))
         mv = (Yp, dY, rad)
-    # the second-order term pays at the expansion point (below); over Q the first-order form suffices
-    second = False if mean_value else None
+    # the second-order term (pairs of parameters) pays over Q too since the Loewner remainder (third order) uses it
+    second = None
     fast = fast and mean_value
     upper, theta, ok, Ebar, weight, Mo, G, X = _forms(basis, Y, plo, phi, direct and not fast, mv,
                                                       second_order=second, inverse=not fast)
@@ -762,7 +782,12 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True)
     I = np.broadcast_to(np.eye(n), (B, n, n))
     zero = np.zeros((B, n, n))
     P_I = Gc
+    # G_c·Mo = G_c(M_c − Σ c_k Y_k) = I − Σ_k c_k A_k^c at every q: exactly I when centred; both kept (the
+    # product of the two enclosures over Q loses the identity, by up to the condition number of Mo)
+    cA = _combine(c, c, A)
     P_Mo = imatmul(Gc, Mo)
+    P_Mo = (np.maximum(P_Mo[0], _down(I - cA[1])), np.minimum(P_Mo[1], _up(I - cA[0])))
+    P_Mo = (np.where(centred[:, None, None], I, P_Mo[0]), np.where(centred[:, None, None], I, P_Mo[1]))
     cases = {
         "M_inv": (P_I, _abs_upper(P_I)),
         "delta_G": (P_I, np.where(centred[:, None, None], zero, _abs_upper(_sub(P_I, (Glo, Ghi))))),
@@ -782,7 +807,7 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True)
         E3 = umatmul(Ebar, umatmul(Ebar, Ebar))
         S3 = neumann_upper(Ebar, E3)[0]  # ≥ (I − Ē)⁻¹Ē³ ≥ |E³(I + E)⁻¹|
     # The Loewner remainders (module docstring, step 6): they need δ < 1, not ρ(Ē) < 1.
-    delta = _loewner_radius(Y, _combine(wc[0], wc[1], Y), r)
+    delta = _loewner_radius(Y, _combine(wc[0], wc[1], Y), r, _down(p0 + c), bool(getattr(basis, "psd", False)))
     loew = delta < 1.0
     with np.errstate(all="ignore"):
         inv1 = np.where(loew, _up(1.0 / _down(1.0 - delta)), _INF)  # ≥ 1/(1 − δ)
