@@ -14,7 +14,8 @@ mass scales m_i, m_i r_i and m_i r_i² together because r_i is fixed), so a box 
 box in π.
 
 Constants are folded in floating point when the numeric geometry enters the graph (e.g. L_1·r_2 is one rounded
-number); consumers that need the exact real model widen by an ulp where it matters.
+number); :attr:`InertiaBasis.fold` bounds what that costs (:func:`_fold_bounds`), so that consumers (the bound
+engine) work on the exact real model, where every Y_k(q) is positive semidefinite.
 """
 
 from __future__ import annotations

@@ -34,11 +34,26 @@ E = Mo⁻¹δM = Σ_k δπ_k A_k, A_k = G·Y_k, and Ē ≥ |E| entrywise over Q 
    |ΔG| ≤ upper|[M]⁻¹·[δM]·G| and |ΔG·Mo| ≤ upper|[M]⁻¹·[δM]|. Both forms are sound; :func:`enclose` keeps
    the entrywise minimum.
 
+6. **Loewner remainders** (they need δ < 1, not ρ(Ē) < 1; near the stretched-out arm ρ(Ē) ≥ 1 while δ ≈ 0.15):
+   every Y_k(q) of the exact model is positive semidefinite (a kinetic energy's Hessian), so with
+   D = Σ_k r_k Y_k, −D ⪯ δ'M ⪯ D for δ'M = Σ_k (δπ_k − c_k) Y_k, and D ⪯ δ·M_c for δ = max_k r_k/(π0_k + c_k) at
+   every q (or the generalised eigenvalue, where δM_c − D ≻ 0 is proved: :func:`_loewner_radius`). Then
+   M ⪰ (1 − δ)M_c, so M⁻¹ ⪯ G_c/(1 − δ), and H = M_c^{-1/2} δ'M M_c^{-1/2} has ‖H‖ ≤ δ. From the exact
+   M⁻¹ = G_c − G_c δ'M G_c + G_c δ'M G_c δ'M G_c − G_c δ'M G_c δ'M M⁻¹ δ'M G_c, entry (i, j) of F = M⁻¹W − V is
+   (P − V) − (E P) + (E² P) − aᵀM⁻¹b with a = δ'M G_c δ'M G_c e_i, b = δ'M P e_j, and by Cauchy–Schwarz in the
+   M⁻¹ inner product |aᵀM⁻¹b| ≤ δ/(1 − δ)·√(α_i β_j), α_i ≥ sup‖G_c^{1/2}δ'M G_c e_i‖², β_j ≥ sup‖G_c^{1/2} b‖²
+   (the smaller of δ²(G_c)_ii, δ²(WᵀG_c W)_jj and the triangle sums over k). Without the E² term: the same with
+   one δ'M on each side, 1/(1 − δ)·√(α_i β_j). Over a box Q every factor is an enclosure over Q, and G_c·Mo is
+   taken as I − Σ_k c_k A_k^c (exactly I when centred), not as the product of two enclosures.
+
+**The model.** The exact chain (its lengths as the floats of the spec, real arithmetic): the graph of ``Y_k``
+holds constants CasADi folded in floating point, and its enclosures are widened by ``basis.fold``, a bound on
+that folding error for every q (:func:`verify.chain._fold_bounds`); a basis without ``fold`` is its own graph.
+
 Interval matrices are pairs ``(lo, hi)`` of float arrays ``(..., n, m)``. Every sum and product of floats is
 rounded outwards with ``nextafter`` (IEEE 754 operations are correctly rounded, so one ulp outward encloses the
 real result); the q-dependent entries come from walking the CasADi graph of ``Y_k`` with
-:class:`verify.interval.NumpyIntervals`. The graph of ``Y_k`` with its float constants is the model: constants
-CasADi folded in floating point are part of its definition.
+:class:`verify.interval.NumpyIntervals`.
 """
 
 from __future__ import annotations
@@ -67,6 +82,7 @@ __all__ = [
     "parameter_centre",
     "point_values",
     "arb_values",
+    "is_positive_definite",
 ]
 
 QUANTITIES = ("M_inv", "delta_G", "delta_G_M_o", "abs_delta_G_abs_M_o")
@@ -837,7 +853,8 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True)
             cs = _up(np.sqrt(_up(alpha[:, :, None] * beta[:, None, :])))  # ≥ √(α_i β_j)
             u = _up(_up(head + lin) + _up(cs * inv1[:, None, None]))
             if second:
-                u = np.minimum(u, _up(_up(_up(head + lin) + quad) + _up(_up(cs * delta[:, None, None]) * inv1[:, None, None])))
+                third = _up(_up(cs * delta[:, None, None]) * inv1[:, None, None])
+                u = np.minimum(u, _up(_up(_up(head + lin) + quad) + third))
             u = np.where(np.isnan(u), _INF, u)
             upper[name] = np.minimum(upper[name], np.where(loew[:, None, None], u, _INF))
     # M(q, δπ) = M_c(q) + Σ_k (δπ_k − c_k) Y_k(q), |δπ_k − c_k| ≤ r_k: a mean-value set about M_c(q_m).
