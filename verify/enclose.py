@@ -596,7 +596,8 @@ def enclose(basis, qlo: np.ndarray, qhi: np.ndarray, plo: np.ndarray | None = No
     second = None
     fast = fast and mean_value
     upper, theta, ok, Ebar, weight, Mo, G, X = _forms(basis, Y, plo, phi, direct and not fast, mv,
-                                                      second_order=second, inverse=not fast)
+                                                      second_order=second, inverse=not fast,
+                                                      only="delta_G_M_o" if fast else None)
     if fast:
         point = _forms(basis, mv[0], plo, phi, direct)[0]
     elif mean_value:
@@ -731,7 +732,7 @@ def _product_mean_value(basis, Y, dY, rad, plo, phi, point, upper, G, iterations
     return {k: np.where(np.isnan(v), _INF, v) for k, v in out.items()}
 
 
-def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True):
+def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True, only=None):
     """The linear forms (and the direct ones) on given enclosures Y of the basis over Q; see :func:`enclose`.
 
     Returns (upper of M_inv, delta_G, delta_G_M_o; θ; ok; Ē_c; weight; Mo; G; X) with X the enclosure of M⁻¹ over
@@ -739,7 +740,8 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True)
     Krawczyk enclosure about q_m (:func:`inverse_enclosure` with ``parts``), and A_k^c = G_c Y_k is also
     enclosed by A_k^c(q_m) + Σ_i ∂A_k^c/∂q_i(Q)·[−ρ_i, ρ_i], ∂A_k^c/∂q_i = −G_c (∂M_c/∂q_i) A_k^c + G_c ∂Y_k/∂q_i
     (the intersection is kept). Without ``mv``, Q is a point and Y its enclosure. ``inverse=False`` (only
-    without ``direct``) skips the enclosure X of M⁻¹ (returned as the whole line).
+    without ``direct``) skips the enclosure X of M⁻¹ (returned as the whole line). ``only`` (a quantity's name)
+    keeps the second-order and Loewner forms to that quantity (the others get the linear forms: sound, looser).
     """
     B = Y[0].shape[0]
     pi0 = np.asarray(basis.pi_nominal, dtype=float)
@@ -834,20 +836,25 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True)
     weights = {"M_inv": None, "delta_G": None, "delta_G_M_o": Mo}
     upper = {}
     for name, (P, head) in cases.items():
+        full = only is None or name == only
         P4 = (P[0][:, None], P[1][:, None])
-        AP = imatmul(A, P4)
+        unit = name == "delta_G_M_o" and bool(np.all(centred))  # P = G·Mo = I exactly: no products needed
+        mul = (lambda X: X) if unit else (lambda X, P4=P4: imatmul(X, P4))  # noqa: E731
+        AP = mul(A)
         lin = _wsum_upper_b(r, _abs_upper(AP))
         rem = umatmul(S, _abs_upper(P))
         upper[name] = np.where(ok[:, None, None], _up(_up(head + lin) + rem), _INF)
+        if not full:
+            continue
         if second:
             # (I + E)⁻¹ = I − E + E² − E³(I + E)⁻¹: F = (P − V) − E P + E² P − E³(I + E)⁻¹P.
-            quad = _wsum_upper_b(rr, _abs_upper(imatmul(pair, P4)))
+            quad = _wsum_upper_b(rr, _abs_upper(mul(pair)))
             u2 = _up(_up(_up(head + lin) + quad) + umatmul(S3, _abs_upper(P)))
             upper[name] = np.minimum(upper[name], np.where(ok[:, None, None], u2, _INF))
         with np.errstate(all="ignore"):
             W = weights[name]
             WP = P if W is None else imatmul(W, P)  # Wᵀ G_c W (W symmetric)
-            t_kj = np.maximum(_sum_out(*_imul(imatmul(Y, P4), AP), 2)[1], 0.0)  # (B, p, n)
+            t_kj = np.maximum(_sum_out(*_imul(mul(Y), AP), 2)[1], 0.0)  # (B, p, n)
             beta = np.minimum(_up(d2[:, None] * np.diagonal(WP[1], axis1=1, axis2=2)),
                               _sq_up(_wsum_upper_b(r, _up(np.sqrt(t_kj)))))
             cs = _up(np.sqrt(_up(alpha[:, :, None] * beta[:, None, :])))  # ≥ √(α_i β_j)
