@@ -848,7 +848,7 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True,
             continue
         if second:
             # (I + E)⁻¹ = I − E + E² − E³(I + E)⁻¹: F = (P − V) − E P + E² P − E³(I + E)⁻¹P.
-            quad = _wsum_upper_b(rr, _abs_upper(mul(pair)))
+            quad = _quadratic_upper(rr, mul(pair), p)
             u2 = _up(_up(_up(head + lin) + quad) + umatmul(S3, _abs_upper(P)))
             upper[name] = np.minimum(upper[name], np.where(ok[:, None, None], u2, _INF))
         with np.errstate(all="ignore"):
@@ -876,6 +876,17 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True,
         for k, v in direct_forms(basis, Y, plo, phi, X, (Glo, Ghi)).items():
             upper[k] = np.minimum(upper[k], v)
     return upper, theta, ok, Ebar, r * np.max(absA, axis=(2, 3)), Mo, (Glo, Ghi), X
+
+
+def _quadratic_upper(rr: np.ndarray, terms, p: int) -> np.ndarray:
+    """Upper bound of |Σ_k δ_k² T_kk + Σ_{k<l} δ_k δ_l T_kl| for |δ_k| ≤ r_k: the first p of ``terms`` (B, ·, n, n)
+    are the squares, whose weights δ_k² ∈ [0, r_k²] have one sign, so only the positive parts count towards the
+    sup and only the negative parts towards the inf; the pairs count in absolute value (``rr`` the weights)."""
+    lo, hi = terms
+    pos = _wsum_upper_b(rr[:, :p], np.maximum(hi[:, :p], 0.0))
+    neg = _wsum_upper_b(rr[:, :p], np.maximum(-lo[:, :p], 0.0))
+    off = _wsum_upper_b(rr[:, p:], _abs_upper((lo[:, p:], hi[:, p:]))) if rr.shape[1] > p else 0.0
+    return _up(np.maximum(pos, neg) + off)
 
 
 def _wsum_upper_b(w: np.ndarray, X: np.ndarray) -> np.ndarray:
