@@ -36,8 +36,9 @@ from .controllers import ControlLaw, chain_model, sliding_variable, smoothed_fri
 from .disturbance import Disturbance, noise_interpolant, noise_samples
 from .errors import SimError
 from .trajectories import Reference
+from .vectorized import Vectorized
 
-__all__ = ["ClosedLoop", "RunResult", "output_grid", "solve_spd", "SOLVERS"]
+__all__ = ["ClosedLoop", "RunResult", "bind", "output_grid", "solve_spd", "SOLVERS"]
 _STATS = ("nsteps", "nfevals", "nlinsetups", "netfails", "nncfails", "nniters", "n_call_jacF")
 SOLVERS = ("ldl", "solve")
 
@@ -54,6 +55,21 @@ def solve_spd(M, b, method: str = "ldl"):
     if method == "solve":
         return ca.solve(M, b)
     raise ValueError(f"method = {method!r}: one of {', '.join(SOLVERS)}")
+
+
+def bind(fun: ca.Function, inputs: dict[str, np.ndarray], outputs: dict[str, np.ndarray]):
+    """(buffer, evaluate) of ``fun`` reading ``inputs`` and writing ``outputs`` (by name) in place.
+
+    No NumPy -> CasADi -> NumPy conversion per call (a DM's ``full()`` goes through a Python list). The arrays
+    must stay alive and keep their memory; CasADi is column-major, so a C-ordered (N, rows) array is the
+    (rows, N) matrix.
+    """
+    buf, evaluate = fun.buffer()
+    for name, a in inputs.items():
+        buf.set_arg(fun.index_in(name), memoryview(a))
+    for name, a in outputs.items():
+        buf.set_res(fun.index_out(name), memoryview(a))
+    return buf, evaluate
 
 
 def output_grid(tf: float, dt: float) -> np.ndarray:
@@ -133,19 +149,35 @@ class ClosedLoop:
                       "quad_err_con": True, "disable_internal_warnings": True}
         self._fname = "cl_" + re.sub(r"[^A-Za-z0-9]+", "_", self.name).strip("_")
         self.integrator = ca.integrator(self._fname, "cvodes", dae, 0.0, self.tgrid, self._opts)
-        # the outputs take the reference as data: it is evaluated once per loop, not once per run
+        # a run's integrator reads x0, p and writes the states and quadratures on the grid in place
+        self._x0_in, self._p_in = np.zeros(2 * n), np.zeros(p.numel())
+        self._X, self._Q = np.zeros((self.tgrid.size, 2 * n)), np.zeros((self.tgrid.size, 3))
+        self._ibuf, self._integrate = bind(self.integrator, {"x0": self._x0_in, "p": self._p_in},
+                                           {"xf": self._X, "qf": self._Q})
+        # the outputs take the reference as data: it is evaluated once per loop, not once per run. Without
+        # measurement noise the controller sees the true state (noise 0, as in the right-hand side), so its trig
+        # and inertia terms are the plant's and common-subexpression elimination shares them (-28 % at n = 6)
         th = ca.SX.sym("theta", ntheta)
         rs, rds, rdds = ca.SX.sym("r", n), ca.SX.sym("rd", n), ca.SX.sym("rdd", n)
         ds, ns = ca.SX.sym("d", n), ca.SX.sym("n", 2 * n)
-        out = loop(th, rs, rds, rdds, ds, ns)
+        out = loop(th, rs, rds, rdds, ds, ns if self.noisy else ca.DM.zeros(2 * n))
         names = ["e", "s", "sdot", "u", "K"]
         # one stacked output: a single DM -> numpy conversion per run instead of one per array
         self._output_names = names
         self.outputs = ca.Function("outputs", [x, th, rs, rds, rdds, ds, ns],
                                    [ca.cse(ca.vertcat(*[out[k] for k in names], model.tip(q)))],
                                    ["x", "theta", "r", "rd", "rdd", "d", "n"], ["y"])
+        # the run's grid outputs, the disturbance d(t) among them, in one vectorised pass over the grid
+        # (sim.vectorized: the virtual machine's values to the last bit, ÷ 4-5 in time for n ≥ 3)
+        pd = ca.SX.sym("pd", nd)
+        dt = self.disturbance.expression(t, pd)
+        grid = ca.Function("grid", [x, t, rs, rds, rdds, ns, th, pd],
+                           [ca.densify(ca.cse(ca.vertcat(self.outputs(x, th, rs, rds, rdds, dt, ns), dt)))])
+        self._grid = Vectorized(grid, self.tgrid.size, fixed=[6, 7])
         self._reference = ref.evaluate(self.tgrid)
-        self._outputs_on_grid = self.outputs.map(self.tgrid.size)
+        # the grid inputs that are the same in every run, as rows (CasADi's column-major (rows, N))
+        self._grid_rows = [self.tgrid[None, :], *(np.ascontiguousarray(self._reference[k].T)
+                                                  for k in ("r", "rdot", "rddot"))]
         self.rhs = ca.Function("rhs", [t, x, p], [dae["ode"]], ["t", "x", "p"], ["xdot"])
         self.x0 = np.concatenate([np.asarray(ref.q0, dtype=float).reshape(n), np.zeros(n)])  # at rest at r(0)
 
@@ -186,6 +218,18 @@ class ClosedLoop:
                 raise SimError(f"integrator returned non-finite {key} for {where}")
         return res
 
+    def _checked(self, evaluate, results, p: np.ndarray, where: str, x0: np.ndarray, note: str = "") -> None:
+        """Run a bound integrator (:func:`bind`); when it fails or writes non-finite ``results``, rerun this loop's
+        integrator to name the failure (time, CVODES flag) in the loop's own words."""
+        try:
+            evaluate()
+            ok = all(np.all(np.isfinite(a)) for a in results)
+        except RuntimeError:
+            ok = False
+        if not ok:
+            self._call(self.integrator, p, where, np.array(x0, dtype=float))
+            raise SimError(f"integrator failed for {where}{note}")
+
     def simulate(self, point, *, amplitude=None, disturbance_seed: int | None = None,
                  noise: np.ndarray | None = None, offset=None) -> RunResult:
         """One run at ``point`` (a :class:`~sim.cases.Point`, or true masses (n,) with the rest nominal); outputs on
@@ -202,24 +246,27 @@ class ClosedLoop:
             x0[:n] += np.asarray(offset, dtype=float).reshape(n)
         where = f"{self.name} with masses {pt.masses().tolist()}" if pt.mass_scale is not None or \
             pt.name == "masses" else f"{self.name} at case {pt.name!r}"
-        res = self._call(self.integrator, p, where, x0)
-        X = res["xf"].full()
-        Q = res["qf"].full()
-        stats = self.integrator.stats()
+        self._x0_in[:], self._p_in[:] = x0, p
+        self._checked(self._integrate, (self._X, self._Q), p, where, x0)
+        X, Q = np.ascontiguousarray(self._X.T), self._Q[-1]  # the states as rows (2n, N); the quadratures at tf
+        stats = self._ibuf.stats()
         refs = self._reference
         nd = self.disturbance.n_params
         th = self._ntheta
-        d = self.disturbance.evaluate(self.tgrid, p[th:th + nd])
-        ns = p[th + nd:].reshape(-1, 2 * n) if self.noisy else np.zeros((self.tgrid.size, 2 * n))
-        outs = self._outputs_on_grid(X, p[:th], refs["r"].T, refs["rdot"].T, refs["rddot"].T, d.T, ns.T)
-        arrays = {"t": self.tgrid.copy(), "q": X[:n].T.copy(), "qdot": X[n:].T.copy(),
+        N = self.tgrid.size
+        ns = p[th + nd:].reshape(N, 2 * n).T if self.noisy else np.zeros((2 * n, N))
+        Y = np.zeros((self._grid.fun.nnz_out(0), N))
+        self._grid([X, *self._grid_rows, ns, p[:th], p[th:th + nd]], [Y])
+        arrays = {"t": self.tgrid.copy(), "q": self._X[:, :n].copy(), "qdot": self._X[:, n:].copy(),
                   "r": refs["r"].copy(), "rdot": refs["rdot"].copy(), "rddot": refs["rddot"].copy(),
-                  "ee_ref": refs["p"].copy(), "d": d}
-        Y = outs.full().T
-        arrays.update({k: Y[:, n * j:n * j + n].copy() for j, k in enumerate(self._output_names)})
-        arrays["ee"] = Y[:, n * len(self._output_names):].copy()
+                  "ee_ref": refs["p"].copy()}
+        at = 0
+        for k in (*self._output_names, "ee", "d"):
+            rows = Y.shape[0] - at - n if k == "ee" else n  # the end effector: every row before d's n
+            arrays[k] = np.ascontiguousarray(Y[at:at + rows].T)
+            at += rows
         return RunResult(self.law.name, self.ref.trajectory.name, pt.masses().copy(), arrays,
-                         INE=float(Q[0, -1]), INU=float(Q[1, -1]), INU_L2=math.sqrt(float(Q[2, -1])),
+                         INE=float(Q[0]), INU=float(Q[1]), INU_L2=math.sqrt(float(Q[2])),
                          stats={k: int(stats[k]) for k in _STATS if k in stats}, point=pt)
 
     def simulate_batch(self, points, threads: int = 2) -> dict[str, np.ndarray]:
