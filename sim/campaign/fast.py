@@ -30,7 +30,7 @@ import tempfile
 import casadi as ca
 import numpy as np
 
-from ..closedloop import _STATS, ClosedLoop, RunResult
+from ..closedloop import _STATS, ClosedLoop, RunResult, bind
 from ..errors import SimError
 
 __all__ = ["FastLoop", "jit_options"]
@@ -117,16 +117,10 @@ class FastLoop:
         self._d = np.zeros((n, loop.outputs.size_in(5)[0]))
         self._noise = np.zeros((n, loop.outputs.size_in(6)[0]))
         # buffers: the integrator reads x0, p and writes xf, qf; the rows read the grid arrays and write Y
-        self._ibuf, self._integrate = self.integrator.buffer()
-        i_in, i_out = self.integrator.name_in(), self.integrator.name_out()
-        self._ibuf.set_arg(i_in.index("x0"), memoryview(self._x0))
-        self._ibuf.set_arg(i_in.index("p"), memoryview(self._p))
-        self._ibuf.set_res(i_out.index("xf"), memoryview(self._X))
-        self._ibuf.set_res(i_out.index("qf"), memoryview(self._Q))
-        self._obuf, self._evaluate = self._rows.buffer()
-        for i, a in enumerate((self._X, self._m, *self._ref, self._d, self._noise)):
-            self._obuf.set_arg(i, memoryview(a))
-        self._obuf.set_res(0, memoryview(self._Y))
+        self._ibuf, self._integrate = bind(self.integrator, {"x0": self._x0, "p": self._p},
+                                           {"xf": self._X, "qf": self._Q})
+        self._obuf, self._evaluate = bind(self._rows, dict(zip(self._rows.name_in(), (
+            self._X, self._m, *self._ref, self._d, self._noise), strict=True)), {self._rows.name_out(0): self._Y})
 
     def simulate(self, point, *, amplitude=None, disturbance_seed: int | None = None,
                  noise: np.ndarray | None = None, offset=None) -> RunResult:
@@ -140,16 +134,8 @@ class FastLoop:
         self._x0[:] = loop.x0
         if offset is not None:
             self._x0[:self.nq] += np.asarray(offset, dtype=float).reshape(self.nq)
-        try:
-            self._integrate()
-            ok = bool(np.all(np.isfinite(self._X)) and np.all(np.isfinite(self._Q)))
-        except RuntimeError:
-            ok = False
-        if not ok:
-            # the reference integrator names the failure (time, CVODES flag) in the loop's own words
-            where = f"{loop.name} at parameters {np.round(p[:th], 12).tolist()}"
-            loop._call(loop.integrator, p, where, self._x0.copy())
-            raise SimError(f"integrator failed for {where} (compiled campaign integrator)")
+        loop._checked(self._integrate, (self._X, self._Q), p, f"{loop.name} at parameters "
+                      f"{np.round(p[:th], 12).tolist()}", self._x0, " (compiled campaign integrator)")
         self._m[:] = p[None, :th]
         self._d[:] = loop.disturbance.evaluate(loop.tgrid, p[th:th + nd])
         self._noise[:] = p[th + nd:].reshape(self._noise.shape) if loop.noisy else 0.0
