@@ -11,6 +11,7 @@ from sim.campaign.fast import FastLoop, jit_options
 from sim.campaign.runs import build_loop, context
 from sim.cases import point_at
 from sim.closedloop import ClosedLoop
+from sim.errors import SimError
 from sim.metrics import run_metrics
 from tests.test_campaign import SHORT
 from verify.spec import parse_spec, spec_to_dict
@@ -87,3 +88,11 @@ def test_a_large_campaign_compiles_and_its_rows_are_the_same(tmp_path, monkeypat
         assert a.keys() == b.keys()
         for k in a:
             assert a[k] == b[k] or (isinstance(a[k], float) and a[k] == pytest.approx(b[k], rel=1e-12)), k
+
+
+def test_a_failed_lean_run_is_named_like_a_full_run(loop):
+    """The lean run's integrator fails within its step budget: the message is the loop's (time, CVODES flag)."""
+    spec, full_loop = loop
+    tight = ClosedLoop(spec, full_loop.model, full_loop.ref, full_loop.law, horizon=0.1, max_num_steps=5)
+    with pytest.raises(SimError, match=r"integrator failed for componentwise-circle .* at t = .*CV_TOO_MUCH_WORK"):
+        FastLoop(tight, compile=False).simulate(spec.arm.masses)
