@@ -16,7 +16,9 @@ realisation, and the batch mode maps it over many. q̈ solves M q̈ = rhs by a s
 symmetric positive definite M (:func:`solve_spd`; no explicit inverse). The integrands of INE = ∫‖e‖₂ dt,
 INU = ∫‖u‖₂ dt and ∫‖u‖₂² dt (for the signal-norm reading INU_L2 = (∫‖u‖₂² dt)^½, see
 :data:`sim.metrics.INU_READINGS`) are CVODES quadratures (included in its error control). The loop is stiff (tanh
-slope 1000): CVODES BDF with Newton and the exact Jacobian that CasADi generates.
+slope 1000): CVODES BDF with Newton and the exact Jacobian that CasADi generates. The outputs on the grid (e, s,
+ṡ, u, K, the end effector, d) are one SX function of the state and the reference, evaluated in one vectorised pass
+over the grid (:mod:`sim.vectorized`: the virtual machine's values to the last bit).
 """
 
 from __future__ import annotations
@@ -106,6 +108,9 @@ class ClosedLoop:
     max_num_steps : CVODES step budget for the whole horizon.
     horizon : end time of the run (default: the reference's tf); a shorter horizon is for quick checks.
     solver : how q̈ is solved from M q̈ = rhs (:func:`solve_spd`).
+
+    A run writes into the loop's own buffers (the integrator's states, the grid pass's work rows) and returns
+    copies: one run at a time per loop.
     """
 
     def __init__(self, spec: Spec, model: Any, ref: Reference, law: ControlLaw, *,
@@ -162,7 +167,8 @@ class ClosedLoop:
         ds, ns = ca.SX.sym("d", n), ca.SX.sym("n", 2 * n)
         out = loop(th, rs, rds, rdds, ds, ns if self.noisy else ca.DM.zeros(2 * n))
         names = ["e", "s", "sdot", "u", "K"]
-        # one stacked output: a single DM -> numpy conversion per run instead of one per array
+        # one stacked output (x, θ, r, ṙ, r̈, d, n) -> (e, s, ṡ, u, K, tip): inlined in the grid pass below, and
+        # the rows a campaign reads are cut from it (sim.campaign.fast)
         self._output_names = names
         self.outputs = ca.Function("outputs", [x, th, rs, rds, rdds, ds, ns],
                                    [ca.cse(ca.vertcat(*[out[k] for k in names], model.tip(q)))],
