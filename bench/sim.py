@@ -12,7 +12,8 @@
    against the same points one by one with full outputs.
 
 The proposed law's gains come from ``tests/sim_fixture.chain_gains_certificate`` (sampled stand-in bounds: a timing
-benchmark needs the law's cost, not a certificate). The machine load is printed (``os.getloadavg``).
+benchmark needs the law's cost, not a certificate). Each time is the best of ``--reps`` calls (scipy: of
+``--reps // 3``): on a shared machine other jobs only add time. The machine load is printed (``os.getloadavg``).
 """
 
 from __future__ import annotations
@@ -107,33 +108,36 @@ def scipy_same_model(loop: ClosedLoop, p: np.ndarray, rtol: float, atol: float):
                      atol=atol, jac=J)
 
 
+def best(fun, reps: int) -> float:
+    """The fastest of ``reps`` calls of ``fun`` in seconds (on a shared machine the minimum is the stable figure:
+    other jobs only ever add time)."""
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fun()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
 def one_run(n: int, reps: int) -> None:
     spec, loop, point, ref_fn, gains, build = setup(n)
     p = loop.parameters(point)
-    loop.simulate(point)  # warm-up
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        res = loop.simulate(point)
-    t_whole = (time.perf_counter() - t0) / reps
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        loop.integrator(x0=loop.x0, p=p)
-    t_states = (time.perf_counter() - t0) / reps
+    res = loop.simulate(point)  # warm-up
+    t_whole = best(lambda: loop.simulate(point), reps)
+    t_states = best(lambda: loop.integrator(x0=loop.x0, p=p), reps)
     sim = spec.simulation
     peer = PinocchioLoop(spec, point, "proposed", ref_fn, gains)
-    t0 = time.perf_counter()
     sol = peer.solve(loop.x0, loop.tgrid, sim.rtol, sim.atol)
-    t_scipy = time.perf_counter() - t0
+    t_scipy = best(lambda: peer.solve(loop.x0, loop.tgrid, sim.rtol, sim.atol), max(1, reps // 3))
     diff = np.abs(np.hstack([res.arrays["q"], res.arrays["qdot"]]) - sol.y.T).max()
-    t0 = time.perf_counter()
     same = scipy_same_model(loop, p, sim.rtol, sim.atol)
-    t_same = time.perf_counter() - t0
+    t_same = best(lambda: scipy_same_model(loop, p, sim.rtol, sim.atol), max(1, reps // 3))
     diff_same = np.abs(np.hstack([res.arrays["q"], res.arrays["qdot"]]) - same.y.T).max()
     print(f"n = {n}: {loop.name} at {point.name}, {loop.tgrid.size} outputs, rtol = {sim.rtol:g}, atol = {sim.atol:g}; "
           f"build {build:.2f} s")
     print(f"  CasADi CVODES states {t_states * 1e3:7.1f} ms ({res.stats.get('nsteps')} steps); whole run "
-          f"{t_whole * 1e3:7.1f} ms; scipy BDF + Pinocchio states {t_scipy * 1e3:8.1f} ms ({sol.nfev} RHS calls, "
-          f"{sol.njev} Jacobians)")
+          f"{t_whole * 1e3:7.1f} ms (outputs {(t_whole - t_states) * 1e3:.1f} ms); scipy BDF + Pinocchio states "
+          f"{t_scipy * 1e3:8.1f} ms ({sol.nfev} RHS calls, {sol.njev} Jacobians)")
     print(f"  ratio scipy/CasADi: states {t_scipy / t_states:.1f}x, whole run {t_scipy / t_whole:.1f}x "
           f"(target >= 30x); max |state difference| = {diff:.2e}")
     print(f"  scipy BDF on the same CasADi model {t_same * 1e3:8.1f} ms ({same.nfev} RHS calls, {same.njev} "
@@ -164,7 +168,7 @@ def batch(n: int, samples: int, threads: int) -> None:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--reps", type=int, default=6, help="best of REPS for CasADi, of REPS // 3 for scipy")
     ap.add_argument("--samples", type=int, default=32)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--n", type=int, nargs="*", default=[2, 3, 4, 6])
