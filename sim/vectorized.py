@@ -40,10 +40,8 @@ def _flag(fun):
 
 
 def _sign(x, out: np.ndarray) -> np.ndarray:
-    """CasADi's sign: -1, 1, or x itself at ±0 and NaN (NumPy's gives +0 at -0)."""
-    np.sign(x, out=out)
-    np.copyto(out, x, where=np.equal(x, 0.0))
-    return out
+    """CasADi's sign: -1, 1, or x itself at ±0 and NaN (NumPy's gives +0 at -0); ``out`` may be ``x``."""
+    return _copied(np.where(np.equal(x, 0.0), x, np.sign(x)), out)
 
 
 # operations that IEEE-754 arithmetic rounds exactly: NumPy's result is CasADi's (casadi_math.hpp's definitions);
@@ -79,8 +77,12 @@ class _RowOp:
         rows = [np.ascontiguousarray(np.broadcast_to(a, (self.size,)), dtype=float) for a in args]
         for k, r in enumerate(rows):
             self._buf.set_arg(k, memoryview(r))
-        self._buf.set_res(0, memoryview(out))
+        # an operand that is the output row itself (a work slot overwritten in place) is read before it is written
+        target = np.empty(self.size) if any(np.may_share_memory(r, out) for r in rows) else out
+        self._buf.set_res(0, memoryview(target))
         self._eval()
+        if target is not out:
+            out[:] = target
         return out
 
 
@@ -96,6 +98,8 @@ class Vectorized:
     fun : an SX function with dense inputs and outputs.
     size : the number of points N.
     fixed : the inputs that are the same at every point (given as one vector, not one column per point).
+
+    An evaluation writes into the object's own work matrix (sz_w × N): one evaluation at a time per object.
 
     Raises
     ------

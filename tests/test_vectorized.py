@@ -28,6 +28,8 @@ def _function():
     # a chain through parameter-only values (c alone: computed once), constants and a repeated subexpression
     pc = ca.sin(c[0]) * ca.exp(c[1]) + 3.0
     outs += [pc, pc * x[0] + ca.tanh(1000 * (x[1] - y)), ca.SX(7.5), ca.if_else(x[0] > 0, ca.sin(x[1]), y)]
+    # chains that CasADi evaluates in place (one work slot read and written): sign(-0.0) = -0.0, tanh(sin(·))
+    outs += [ca.sign(-ca.fabs(x[0]) * 0.0), ca.tanh(ca.sin(ca.cos(x[1]) * y))]
     return ca.Function("f", [x, y, c], [ca.cse(ca.vertcat(*outs)), ca.densify(ca.vertcat(x[0] * c[0], y))])
 
 
