@@ -12,8 +12,9 @@
    against the same points one by one with full outputs.
 
 The proposed law's gains come from ``tests/sim_fixture.chain_gains_certificate`` (sampled stand-in bounds: a timing
-benchmark needs the law's cost, not a certificate). Each time is the best of ``--reps`` calls (scipy: of
-``--reps // 3``): on a shared machine other jobs only add time. The machine load is printed (``os.getloadavg``).
+benchmark needs the law's cost, not a certificate). Each time of part 1 is the least CPU time of this process over
+``--reps`` calls (scipy: ``--reps // 3``), the CasADi states and whole run taking turns (:func:`best`): on a shared
+machine other jobs only add time. Part 2 is wall time (threads). The machine load is printed (``os.getloadavg``).
 """
 
 from __future__ import annotations
@@ -108,30 +109,35 @@ def scipy_same_model(loop: ClosedLoop, p: np.ndarray, rtol: float, atol: float):
                      atol=atol, jac=J)
 
 
-def best(fun, reps: int) -> float:
-    """The fastest of ``reps`` calls of ``fun`` in seconds (on a shared machine the minimum is the stable figure:
-    other jobs only ever add time)."""
-    times = []
+def best(funs, reps: int) -> list[float]:
+    """The least CPU time (s) of this process over ``reps`` rounds of calling each of ``funs`` once, in turn.
+
+    On a shared machine CPU time, not wall time, is what a call costs (waiting for a core is not counted), the
+    minimum is the stable figure (other jobs only ever add), and taking turns lets the calls compared see the
+    same conditions. Everything timed here runs on one thread.
+    """
+    times = [[] for _ in funs]
     for _ in range(reps):
-        t0 = time.perf_counter()
-        fun()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        for t, fun in zip(times, funs, strict=True):
+            t0 = time.process_time()
+            fun()
+            t.append(time.process_time() - t0)
+    return [min(t) for t in times]
 
 
 def one_run(n: int, reps: int) -> None:
     spec, loop, point, ref_fn, gains, build = setup(n)
     p = loop.parameters(point)
     res = loop.simulate(point)  # warm-up
-    t_whole = best(lambda: loop.simulate(point), reps)
-    t_states = best(lambda: loop.integrator(x0=loop.x0, p=p), reps)
+    # states only: the integrator's public call (its DM results converted to NumPy)
+    t_whole, t_states = best([lambda: loop.simulate(point), lambda: loop.integrator(x0=loop.x0, p=p)], reps)
     sim = spec.simulation
     peer = PinocchioLoop(spec, point, "proposed", ref_fn, gains)
     sol = peer.solve(loop.x0, loop.tgrid, sim.rtol, sim.atol)
-    t_scipy = best(lambda: peer.solve(loop.x0, loop.tgrid, sim.rtol, sim.atol), max(1, reps // 3))
+    t_scipy, = best([lambda: peer.solve(loop.x0, loop.tgrid, sim.rtol, sim.atol)], max(1, reps // 3))
     diff = np.abs(np.hstack([res.arrays["q"], res.arrays["qdot"]]) - sol.y.T).max()
     same = scipy_same_model(loop, p, sim.rtol, sim.atol)
-    t_same = best(lambda: scipy_same_model(loop, p, sim.rtol, sim.atol), max(1, reps // 3))
+    t_same, = best([lambda: scipy_same_model(loop, p, sim.rtol, sim.atol)], max(1, reps // 3))
     diff_same = np.abs(np.hstack([res.arrays["q"], res.arrays["qdot"]]) - same.y.T).max()
     print(f"n = {n}: {loop.name} at {point.name}, {loop.tgrid.size} outputs, rtol = {sim.rtol:g}, atol = {sim.atol:g}; "
           f"build {build:.2f} s")
@@ -168,7 +174,7 @@ def batch(n: int, samples: int, threads: int) -> None:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=6, help="best of REPS for CasADi, of REPS // 3 for scipy")
+    ap.add_argument("--reps", type=int, default=9, help="best of REPS for CasADi, of REPS // 3 for scipy")
     ap.add_argument("--samples", type=int, default=32)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--n", type=int, nargs="*", default=[2, 3, 4, 6])
