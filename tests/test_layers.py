@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-CHECKER = {"verify.check", "verify.checkchain", "verify.checkcore", "verify.armball"}
+CHECKER = {"verify.check", "verify.checkchain", "verify.checkcore", "verify.checkloewner", "verify.armball"}
 SHARED = {"verify.args", "verify.certificate", "verify.exact", "verify.schema"}  # what the checker may use
 REDERIVE = {"rederive", "bounds_at_rederived", "paper_procedure_at"}  # --rederive: the producer on purpose
 

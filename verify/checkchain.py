@@ -50,6 +50,7 @@ from .checkcore import (
     _spec_hash,
     _value_check,
 )
+from .checkloewner import loewner_uppers
 from .exact import exact_inverse, m_matrix_test, shifted_identity_minus
 from .schema import schema_errors
 
@@ -121,6 +122,44 @@ class BoxEvaluator:
         second = {"delta_G_M_o": E2 - E - E3R, "delta_G": E2 * G - EG - E3R * G}
         return Mo, G, G + DG, DGMo, DG, second
 
+    def loewner(self, Y, dpi, G=None) -> dict[str, list[list[arb]]] | None:
+        """Uppers of the four matrices over the parameter box ``dpi`` (balls) at Y_k = ``Y`` (at q or over a q
+        ball) by the Loewner forms (:func:`verify.checkloewner.loewner_uppers`), or None where δ < 1 is not
+        proved. ``G`` encloses Mo⁻¹ (computed when not given)."""
+        n = self.n
+        c = [float(b.mid()) for b in dpi]
+        r = [_float_up(b - ck) for b, ck in zip(dpi, c, strict=True)]
+        Mo = _sum(self.pi0, Y, n)
+        centred = all(ck == 0 for ck in c)
+        try:
+            G = _inv(Mo) if G is None else G
+            Mc = Mo if centred else _sum([arb(p) + arb(ck) for p, ck in zip(self.pi0, c, strict=True)], Y, n)
+            Gc = G if centred else _inv(Mc)
+        except ZeroDivisionError:
+            return None
+        up = loewner_uppers(Y, r, Mc, Gc, Mo, G, centred)
+        if up is None:
+            return None
+        absMo = _abs_mat(Mo, n)
+        up["abs_delta_G_abs_M_o"] = [[sum((up["delta_G"][i][k] * absMo[k][j] for k in range(n)), arb(0)).abs_upper()
+                                      for j in range(n)] for i in range(n)]
+        return up
+
+    def point_uppers(self, q, dpi, Y=None) -> dict[str, list[list[arb]]] | None:
+        """Uppers of the four matrices at q over the parameter box ``dpi``: the entrywise smaller of the ball
+        evaluation (:meth:`point`) and the Loewner forms (:meth:`loewner`); None when neither is proved."""
+        n = self.n
+        try:
+            up = _uppers_of(self.point(q, dpi), n)
+        except ZeroDivisionError:
+            up = None
+        loew = self.loewner(self._basis(q)[0] if Y is None else Y, dpi)
+        if up is None or loew is None:
+            return up if loew is None else loew
+        return {name: [[_min(a, b) for a, b in zip(ra, rb, strict=True)] for ra, rb in zip(up[name], loew[name],
+                                                                                        strict=True)]
+                for name in MATRIX_BOUNDS}
+
     def point(self, q, dpi) -> dict[str, arb_mat]:
         """All four matrices and Mo at one point (or directly over balls) q_2..q_n, δπ."""
         n = self.n
@@ -183,10 +222,8 @@ class BoxEvaluator:
             up = {name: [[_min(a, b) for a, b in zip(ra, rb, strict=True)] for ra, rb in zip(up[name], plain[name],
                                                                                               strict=True)]
                   for name in MATRIX_BOUNDS}
-        try:
-            sand = _sandwich(_uppers_of(self.point(qc, P), n), G, Y, dY, dMo, dq, P, n)
-        except ZeroDivisionError:
-            sand = None
+        pt = self.point_uppers(qc, P, Yc)
+        sand = None if pt is None else _sandwich(pt, G, Y, dY, dMo, dq, P, n)
         if sand is not None:
             for name, M in sand.items():
                 up[name] = [[_min(up[name][i][j], M[i, j]) for j in range(n)] for i in range(n)]
