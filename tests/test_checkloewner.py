@@ -148,3 +148,24 @@ def test_loewner_radius_bounds_the_generalised_eigenvalues(arm4):
     Y, _ = ev._basis([arb(0.0)] * (arm.n - 1))
     Mo = checkchain._sum([arb(a) for a in arm.nominal], Y, arm.n)
     assert loewner_radius(Y, list(1.5 * np.array(arm.nominal)), Mo) is None
+
+
+def test_square_of_e_is_finite_over_a_centred_box_and_encloses_sampled_values(arm4):
+    """E² = (Σ δπ_k A_k)² by pairs (checkchain._square) over a box about δπ = 0: finite (arb's ``x ** 2`` of a
+    ball about 0 is nan, which made the form useless) and containing E² at random points (numpy)."""
+    _, arm, half = arm4
+    ctx.prec = 96
+    n = arm.n
+    rng = np.random.default_rng(8)
+    ev = checkchain.BoxEvaluator(arm, list(range(len(half))))
+    Y, _ = ev._basis([arb(0.4), arb(-1.0), arb(2.0)])
+    G = checkchain._inv(checkchain._sum([arb(a) for a in arm.nominal], Y, n))
+    A = [G * Yk for Yk in Y]
+    E2 = checkchain._square([checkchain._ball(-h, h) for h in half], A, n)
+    assert all(E2[i, j].is_finite() for i in range(n) for j in range(n))
+    Am = [mids(Ak, n) for Ak in A]
+    for _ in range(50):
+        E = sum(d * Ak for d, Ak in zip(rng.uniform(-half, half), Am, strict=True))
+        S = E @ E
+        assert all(abs(float(E2[i, j].mid()) - S[i, j]) <= float(E2[i, j].rad()) + 1e-12
+                   for i in range(n) for j in range(n))

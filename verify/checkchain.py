@@ -175,7 +175,8 @@ class BoxEvaluator:
 
         Returns None when the box's M cannot be proved invertible. With ``targets`` {name: n×n floats}, the
         mean-value form is skipped when the direct evaluation already proves every entry (of ``entries``,
-        default all) ≤ its target.
+        default all) ≤ its target, and the parameters' split scores are 0 when the point term at the centre of
+        q (:meth:`point_uppers`, over the whole parameter box) proves them.
         """
         n = self.n
         Q = [_ball(a, b) for a, b in zip(qlo, qhi, strict=True)]
@@ -277,6 +278,11 @@ class BoxEvaluator:
                 D = derivs[name][v] * h
                 s += sum(float(_upper(D[i, j])) for i in range(n) for j in range(n))
             score.append(s)
+        if pt is not None and targets is not None and not _failing(pt, targets, n, entries):
+            # the point term at q_c already proves every entry over the whole parameter box (the Loewner forms
+            # need no parameter splitting): what is left is the spread in q, which splitting q shrinks. On the
+            # arm3 example this takes the bisected boxes from ~19 enclosures each to ~3.
+            score[len(Q):] = [0.0] * len(P)
         return out, score
 
 
@@ -372,7 +378,7 @@ def _square(dpi, A, n: int) -> arb_mat:
     """E² for E = Σ_k δπ_k A_k: Σ_k δπ_k² A_k² + Σ_{k<l} δπ_k δπ_l (A_k A_l + A_l A_k), each pair summed first."""
     out = arb_mat(n, n)
     for k in range(len(A)):
-        out = out + (A[k] * A[k]) * (dpi[k] ** 2)
+        out = out + (A[k] * A[k]) * (dpi[k] * dpi[k])  # not dpi ** 2: arb's power of a ball about 0 is nan
         for m in range(k + 1, len(A)):
             out = out + (A[k] * A[m] + A[m] * A[k]) * (dpi[k] * dpi[m])
     return out
