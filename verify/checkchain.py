@@ -83,6 +83,7 @@ class BoxEvaluator:
     def __init__(self, arm: ChainArm, kept: list[int]):
         self.arm, self.n, self.kept = arm, arm.n, kept
         self.pi0 = [arm.nominal[k] for k in kept]
+        self.plain_record = (0, 0)  # (boxes tried, proved) by the plain evaluation in :meth:`uppers`
 
     def _basis(self, q, derivatives=False):
         Y, dY = self.arm.basis(q, derivatives)
@@ -149,16 +150,12 @@ class BoxEvaluator:
         """Uppers of the four matrices at q over the parameter box ``dpi``: the entrywise smaller of the ball
         evaluation (:meth:`point`) and the Loewner forms (:meth:`loewner`); None when neither is proved."""
         n = self.n
+        Y = self._basis(q)[0] if Y is None else Y
         try:
             up = _uppers_of(self.point(q, dpi), n)
         except ZeroDivisionError:
             up = None
-        loew = self.loewner(self._basis(q)[0] if Y is None else Y, dpi)
-        if up is None or loew is None:
-            return up if loew is None else loew
-        return {name: [[_min(a, b) for a, b in zip(ra, rb, strict=True)] for ra, rb in zip(up[name], loew[name],
-                                                                                        strict=True)]
-                for name in MATRIX_BOUNDS}
+        return _merge(up, self.loewner(Y, dpi), _abs_mat(_sum(self.pi0, Y, n), n), n)
 
     def point(self, q, dpi) -> dict[str, arb_mat]:
         """All four matrices and Mo at one point (or directly over balls) q_2..q_n, δπ."""
@@ -181,58 +178,67 @@ class BoxEvaluator:
         n = self.n
         Q = [_ball(a, b) for a, b in zip(qlo, qhi, strict=True)]
         P = [_ball(a, b) for a, b in zip(plo, phi, strict=True)]
-        try:  # the plain ball evaluation first: cheap, and enough on most boxes
-            plain = _uppers_of(self.point(Q, P), n)
-        except ZeroDivisionError:
-            plain = None
-        if plain is not None and targets is not None and not _failing(plain, targets, n, entries):
-            return plain, None
+        plain = None
+        tried, proved = self.plain_record
+        # the plain ball evaluation first: cheap, and enough on most boxes of a short arm; where it keeps failing
+        # (arm3: on every box of its partition) it is skipped, which only changes the cost (the plain form with
+        # the mean-value G below is still tried)
+        if targets is None or tried < 16 or 4 * proved >= tried:
+            try:
+                plain = _uppers_of(self.point(Q, P), n)
+            except ZeroDivisionError:
+                plain = None
+            ok = plain is not None and targets is not None and not _failing(plain, targets, n, entries)
+            self.plain_record = (tried + 1, proved + ok)
+            if ok:
+                return plain, None
         qc, pc = [b.mid() for b in Q], [b.mid() for b in P]
         dq = [b - c for b, c in zip(Q, qc, strict=True)]  # balls around 0 containing Q − q_c
         dp = [b - c for b, c in zip(P, pc, strict=True)]
         try:
-            centre = self.point(qc, pc)
             Yc, _ = self._basis(qc)
             Y, dY = self._basis(Q, derivatives=True)
             Mo_c = _sum(self.pi0, Yc, n)
             dMo = [_sum(self.pi0, dY[v], n) for v in range(len(Q))]
-            pi_box = [arb(a) + b for a, b in zip(self.pi0, P, strict=True)]
-            dMq = [_sum(pi_box, dY[v], n) for v in range(len(Q))]
-            # Mo(Q) ⊂ Mo(q_c) + Σ_v ∂Mo/∂q_v(Q)·(Q_v − q_c,v); M(Z) ⊂ M(z_c) + Σ_v ∂M/∂q_v(Z)·(Q_v − q_c,v)
-            # + Σ_k Y_k(q_c)·(Π_k − π_c,k) (M is linear in π): inverted as mean-value sets (:func:`_inv_mv`)
+            # Mo(Q) ⊂ Mo(q_c) + Σ_v ∂Mo/∂q_v(Q)·(Q_v − q_c,v), inverted as a mean-value set (:func:`_inv_mv`)
             G = _inv_mv(Mo_c, list(zip(dMo, dq, strict=True)))
-            Minv = _inv_mv(centre["M_o"] + _sum(pc, Yc, n),
-                           list(zip(dMq, dq, strict=True)) + list(zip(Yc, dp, strict=True)))
         except ZeroDivisionError:
             return None if plain is None else (plain, None)
         Mo = _sum(self.pi0, Y, n)
-        DGMo = -(Minv * _sum(P, Y, n))
-        DG = DGMo * G
-        direct = {"M_o": Mo, "M_inv": Minv, "delta_G": DG, "delta_G_M_o": DGMo,
-                  "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG, n)) * arb_mat(_abs_mat(Mo, n))}
-        up = _uppers_of(direct, n)
-        if plain is None:  # the plain evaluation again, with the mean-value enclosure of G over Q
-            try:
-                Mo_, _, Minv_, DGMo_, DG_, second_ = self._core(Y, P, G)
-                plain = _uppers_of({"M_o": Mo_, "M_inv": Minv_, "delta_G": DG_, "delta_G_M_o": DGMo_,
-                                    "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG_, n)) * arb_mat(_abs_mat(Mo_, n)),
-                                    "second": second_}, n)
-            except ZeroDivisionError:
-                pass
-        if plain is not None:
-            up = {name: [[_min(a, b) for a, b in zip(ra, rb, strict=True)] for ra, rb in zip(up[name], plain[name],
-                                                                                              strict=True)]
-                  for name in MATRIX_BOUNDS}
+        absMo = _abs_mat(Mo, n)
+        up = plain
+        # the sandwich in q about the point term at q_c first: on the arm3 example it is what proves most boxes,
+        # and then the direct and mean-value forms below are not needed
         pt = self.point_uppers(qc, P, Yc)
         sand = None if pt is None else _sandwich(pt, G, Y, dY, dMo, dq, P, n)
         if sand is not None:
-            for name, M in sand.items():
-                up[name] = [[_min(up[name][i][j], M[i, j]) for j in range(n)] for i in range(n)]
-            absMo = _abs_mat(Mo, n)
-            prod = [[sum((up["delta_G"][i][k] * absMo[k][j] for k in range(n)), arb(0)).abs_upper()
-                     for j in range(n)] for i in range(n)]
-            up["abs_delta_G_abs_M_o"] = [[_min(a, b) for a, b in zip(ra, rb, strict=True)]
-                                         for ra, rb in zip(up["abs_delta_G_abs_M_o"], prod, strict=True)]
+            sand = {name: [[M[i, j] for j in range(n)] for i in range(n)] for name, M in sand.items()}
+            sand["abs_delta_G_abs_M_o"] = _times_abs(sand["delta_G"], absMo, n)
+            up = _merge(up, sand, absMo, n)
+            if targets is not None and not _failing(up, targets, n, entries):
+                return up, None
+        try:
+            centre = self.point(qc, pc)
+            pi_box = [arb(a) + b for a, b in zip(self.pi0, P, strict=True)]
+            dMq = [_sum(pi_box, dY[v], n) for v in range(len(Q))]
+            # M(Z) ⊂ M(z_c) + Σ_v ∂M/∂q_v(Z)·(Q_v − q_c,v) + Σ_k Y_k(q_c)·(Π_k − π_c,k) (M is linear in π)
+            Minv = _inv_mv(centre["M_o"] + _sum(pc, Yc, n),
+                           list(zip(dMq, dq, strict=True)) + list(zip(Yc, dp, strict=True)))
+        except ZeroDivisionError:
+            return None if up is None else (up, None)
+        DGMo = -(Minv * _sum(P, Y, n))
+        DG = DGMo * G
+        direct = {"M_o": Mo, "M_inv": Minv, "delta_G": DG, "delta_G_M_o": DGMo,
+                  "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG, n)) * arb_mat(absMo)}
+        up = _merge(up, _uppers_of(direct, n), absMo, n)
+        if plain is None:  # the plain evaluation again, with the mean-value enclosure of G over Q
+            try:
+                Mo_, _, Minv_, DGMo_, DG_, second_ = self._core(Y, P, G)
+                up = _merge(up, _uppers_of({"M_o": Mo_, "M_inv": Minv_, "delta_G": DG_, "delta_G_M_o": DGMo_,
+                                            "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG_, n)) * arb_mat(absMo),
+                                            "second": second_}, n), absMo, n)
+            except ZeroDivisionError:
+                pass
         if targets is not None and not _failing(up, targets, n, entries):
             return up, None
         dz = dq + dp
@@ -348,6 +354,24 @@ def _sum(coef, mats, n: int) -> arb_mat:
     for c, A in zip(coef, mats, strict=True):
         out = out + A * arb(c)
     return out
+
+
+def _times_abs(U, absMo, n: int) -> list[list[arb]]:
+    """Uppers of U·|Mo| for U ≥ 0 (uppers of |ΔG|): a bound of |ΔG|·|Mo|."""
+    return [[sum((U[i][k] * absMo[k][j] for k in range(n)), arb(0)).abs_upper() for j in range(n)]
+            for i in range(n)]
+
+
+def _merge(a, b, absMo, n: int):
+    """The entrywise smaller of two sets of uppers of the four matrices (either may be None), with |ΔG|·|Mo|
+    also bounded through the smaller |ΔG|."""
+    if a is None or b is None:
+        return b if a is None else a
+    up = {name: [[_min(x, y) for x, y in zip(ra, rb, strict=True)] for ra, rb in zip(a[name], b[name], strict=True)]
+          for name in MATRIX_BOUNDS}
+    up["abs_delta_G_abs_M_o"] = [[_min(x, y) for x, y in zip(ra, rb, strict=True)] for ra, rb in
+                                 zip(up["abs_delta_G_abs_M_o"], _times_abs(up["delta_G"], absMo, n), strict=True)]
+    return up
 
 
 def _upper(x: arb) -> arb:

@@ -141,7 +141,7 @@ def loewner_uppers(Y: list[arb_mat], r: list[float], Mc: arb_mat, Gc: arb_mat, M
     # (P, W, head = P − V); centred, G_c is G itself and ΔG's head G_c − G is exactly 0
     cases = {"M_inv": (Gc, I, Gc), "delta_G": (Gc, I, arb_mat(n, n) if centred else Gc - G),
              "delta_G_M_o": (PMo, Mo, PMo - I)}
-    out = {}
+    out, quads = {}, {}
     for name, (P, W, head) in cases.items():
         AP = [Ak * P for Ak in A]
         WP = W.transpose() * P
@@ -153,7 +153,7 @@ def loewner_uppers(Y: list[arb_mat], r: list[float], Mc: arb_mat, Gc: arb_mat, M
                 t = sum((X[m, j] * Z[m, j] for m in range(n)), arb(0))
                 tri += rk * _nonneg(t).sqrt()
             beta.append(_min(dlt * dlt * _nonneg(WP[j, j]), tri * tri))
-        if third:
+        if third and id(P) not in quads:  # M⁻¹ and ΔG share P = G_c
             # sup|(E²P)_ij| over the box: E²P = Σ_k δ_k² A_k²P + Σ_{k<l} δ_k δ_l (A_k A_l + A_l A_k)P, each pair
             # multiplied into P before taking |·|, so its cancellations are kept
             quad = arb_mat(n, n)
@@ -161,6 +161,8 @@ def loewner_uppers(Y: list[arb_mat], r: list[float], Mc: arb_mat, Gc: arb_mat, M
                 quad = quad + _abs(AA[k][k] * P, n) * (rb[k] * rb[k])
                 for m in range(k + 1, len(A)):
                     quad = quad + _abs((AA[k][m] + AA[m][k]) * P, n) * (rb[k] * rb[m])
+            quads[id(P)] = quad
+        quad = quads.get(id(P))
         ent = [[None] * n for _ in range(n)]
         for i in range(n):
             for j in range(n):
