@@ -453,9 +453,15 @@ def _sandwich(P, G, Y, dY, dMo, dq, dpi, n: int, iterations: int = 40):
 
     U = Pm
     for _ in range(iterations):
-        U = phi(U)
-        if not finite(U):
+        V = phi(U)
+        if not finite(V):
             return None
+        # φ is monotone and U starts at P ≤ φ(P), so the iterates increase; once they stop moving (relative
+        # 2⁻⁴⁰) the candidate below is as good as after all iterations. Only the test φ(cand) < cand proves.
+        done = all(V[i, j] <= U[i, j] * arb(1 + 2.0**-40) for i in range(n) for j in range(n))
+        U = V
+        if done:
+            break
     cand = _upper_mat(U * arb(1 + 2.0**-30) + arb(2.0**-1000), n)
     F = phi(cand)
     if not (finite(F) and all(F[i, j] < cand[i, j] for i in range(n) for j in range(n))):
