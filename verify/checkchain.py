@@ -10,10 +10,14 @@ certificate: the arm is evaluated by :mod:`verify.armball` (forward kinematics a
 * **coverage** of the real box Q × Π by ``proof.partition``, decided exactly (:func:`covers`);
 * **every upper bound re-proved**: on every box of the partition the checker's own enclosure of each entry of
   each of the four matrices is ≤ the certificate's upper (and the box's stored upper ≤ the certificate's
-  upper). An enclosure is the smaller of the direct ball evaluation and a mean-value form
+  upper). An enclosure is the smallest of a mean-value form in q about a point term at the centre q_c of the
+  box over its whole parameter box (:func:`_sandwich`; the point term is the smaller of the ball evaluation
+  through E = Mo⁻¹δM and the Loewner forms of :mod:`verify.checkloewner`, which need δ < 1 with
+  −D ⪯ δM ⪯ D ⪯ δ·M_c, not ρ(|E|) < 1), the direct ball evaluation and a mean-value form
   F(z_c) + Σ_v ∂F/∂z_v(Z)·(Z_v − z_c,v) over z = (q_2..q_n, δπ); where it is too loose, the checker bisects
-  that box itself (bounded: :data:`MAX_DEPTH`, :data:`BOX_BUDGET`), and an entry it cannot prove on some piece
-  is *not re-proved* (a failure);
+  that box itself (bounded: :data:`MAX_DEPTH`, :data:`BOX_BUDGET`) — only in q where the point term proves the
+  entries over the whole parameter box — and an entry it cannot prove on some piece is *not re-proved* (a
+  failure);
 * witnesses: inside the real box, lower ≤ |value at the witness| ≤ upper in arb, gap = upper − lower;
 * ξ of both sound formulations, τ, gains and verdict: exact, as for two links (:mod:`verify.check`).
 
