@@ -87,7 +87,8 @@ class BoxEvaluator:
     def __init__(self, arm: ChainArm, kept: list[int]):
         self.arm, self.n, self.kept = arm, arm.n, kept
         self.pi0 = [arm.nominal[k] for k in kept]
-        self.plain_record = (0, 0)  # (boxes tried, proved) by the plain evaluation in :meth:`uppers`
+        # (boxes tried, proved) in :meth:`uppers` by the plain evaluation, and by the direct and mean-value forms
+        self.plain_record = self.full_record = (0, 0)
 
     def _basis(self, q, derivatives=False):
         Y, dY = self.arm.basis(q, derivatives)
@@ -221,6 +222,12 @@ class BoxEvaluator:
             up = _merge(up, sand, absMo, n)
             if targets is not None and not _failing(up, targets, n, entries):
                 return up, None
+        q_only = pt is not None and targets is not None and not _failing(pt, targets, n, entries)
+        tried, proved = self.full_record
+        if up is not None and q_only and tried >= 16 and 4 * proved < tried:
+            # the direct and mean-value forms below keep failing where the sandwich does (arm3: on every box):
+            # skipped, which only changes the cost; the box is split in q, its widest variable relative to π
+            return up, [float(b.rad()) / np.pi for b in Q] + [0.0] * len(P)
         try:
             centre = self.point(qc, pc)
             pi_box = [arb(a) + b for a, b in zip(self.pi0, P, strict=True)]
@@ -244,6 +251,7 @@ class BoxEvaluator:
             except ZeroDivisionError:
                 pass
         if targets is not None and not _failing(up, targets, n, entries):
+            self.full_record = (tried + 1, proved + 1)
             return up, None
         dz = dq + dp
         # ∂/∂q_v: ∂M = Σ π_k ∂Y_k, ∂M⁻¹ = −M⁻¹ ∂M M⁻¹, ∂G = −G ∂Mo G, ΔG = M⁻¹ − G, ΔG·Mo
@@ -288,7 +296,9 @@ class BoxEvaluator:
                 D = derivs[name][v] * h
                 s += sum(float(_upper(D[i, j])) for i in range(n) for j in range(n))
             score.append(s)
-        if pt is not None and targets is not None and not _failing(pt, targets, n, entries):
+        if targets is not None:
+            self.full_record = (tried + 1, proved + (not _failing(out, targets, n, entries)))
+        if q_only:
             # the point term at q_c already proves every entry over the whole parameter box (the Loewner forms
             # need no parameter splitting): what is left is the spread in q, which splitting q shrinks. On the
             # arm3 example this takes the bisected boxes from ~19 enclosures each to ~3.
