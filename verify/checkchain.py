@@ -152,15 +152,21 @@ class BoxEvaluator:
         return up
 
     def point_uppers(self, q, dpi, Y=None) -> dict[str, list[list[arb]]] | None:
-        """Uppers of the four matrices at q over the parameter box ``dpi``: the entrywise smaller of the ball
-        evaluation (:meth:`point`) and the Loewner forms (:meth:`loewner`); None when neither is proved."""
+        """Uppers of the four matrices at q over the parameter box ``dpi``: the Loewner forms (:meth:`loewner`),
+        else the ball evaluation through E (:meth:`point`); None when neither is proved.
+
+        Where both are proved the Loewner forms are almost always the tighter (arm3: on every sampled box), and
+        taking the entrywise minimum with the E-form as well changed the checker's enclosures count by 0.3 % for
+        20 % more time."""
         n = self.n
         Y = self._basis(q)[0] if Y is None else Y
+        loew = self.loewner(Y, dpi)
+        if loew is not None:
+            return loew
         try:
-            up = _uppers_of(self.point(q, dpi), n)
+            return _uppers_of(self.point(q, dpi), n)
         except ZeroDivisionError:
-            up = None
-        return _merge(up, self.loewner(Y, dpi), _abs_mat(_sum(self.pi0, Y, n), n), n)
+            return None
 
     def point(self, q, dpi) -> dict[str, arb_mat]:
         """All four matrices and Mo at one point (or directly over balls) q_2..q_n, δπ."""
