@@ -7,9 +7,10 @@ M_c = M(c), G_c = M_c⁻¹ and δ'M = Σ_k (δπ_k − c_k) Y_k, |δπ_k − c_k
 
 1. **Y_k ⪰ 0.** Every Y_k is the Hessian in q̇ of a kinetic energy, positive semidefinite in real arithmetic;
    it is proved here as Y_k + ε_k I ≻ 0 (:func:`positive_definite`, an LDLᵀ in balls), ε_k tiny.
-2. **−D ⪯ δ'M ⪯ D** with ε = Σ r_k ε_k and D = Σ_k r_k Y_k + 2εI, because
-   D ∓ δ'M = Σ_k (r_k ∓ (δπ_k − c_k))(Y_k + ε_k I) + (2ε ∓ Σ_k (δπ_k − c_k) ε_k) I, a sum of PSD terms.
-3. **D ⪯ δ·M_c** with a float δ < 1, proved as δM_c − D ≻ 0 (:func:`loewner_radius`). Then
+2. **−D ⪯ δ'M ⪯ D** with ε = Σ r_k ε_k and D = Σ_k r_k Y_k + 2εI, because with δ_k = δπ_k − c_k,
+   D ∓ δ'M = Σ_k (r_k ∓ δ_k)(Y_k + ε_k I) + (ε ± Σ_k δ_k ε_k) I, a sum of PSD terms (|Σ_k δ_k ε_k| ≤ ε).
+3. **D ⪯ δ·M_c** with a float 0 < δ < 1, proved as δM_c − D ≻ 0 (:func:`loewner_radius`; with D ⪰ 0 this
+   also proves M_c ≻ 0, so G_c^{1/2} exists). Then
    M = M_c + δ'M ⪰ (1 − δ)M_c ≻ 0, so M⁻¹ ⪯ G_c/(1 − δ), and H = G_c^{1/2} δ'M G_c^{1/2} has ‖H‖ ≤ δ.
 4. **The remainders** (:func:`loewner_uppers`), for F = M⁻¹W − V with P = G_c W, A_k = G_c Y_k,
    E = G_c δ'M = Σ_k (δπ_k − c_k) A_k, from the exact identities
@@ -106,7 +107,7 @@ def loewner_radius(Y: list[arb_mat], r: list[float], Mc: arb_mat) -> float | Non
         return None
     for w in WIDEN:
         cand = est * (1.0 + w) + 1e-12
-        if not cand < 1.0:
+        if not 0.0 < cand < 1.0:  # δ > 0: δM_c ≻ D ⪰ 0 must give M_c ≻ 0
             return None
         if positive_definite(Mc * arb(cand) - D):
             return cand
