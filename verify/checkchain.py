@@ -10,10 +10,14 @@ certificate: the arm is evaluated by :mod:`verify.armball` (forward kinematics a
 * **coverage** of the real box Q × Π by ``proof.partition``, decided exactly (:func:`covers`);
 * **every upper bound re-proved**: on every box of the partition the checker's own enclosure of each entry of
   each of the four matrices is ≤ the certificate's upper (and the box's stored upper ≤ the certificate's
-  upper). An enclosure is the smaller of the direct ball evaluation and a mean-value form
+  upper). An enclosure is the smallest of a mean-value form in q about a point term at the centre q_c of the
+  box over its whole parameter box (:func:`_sandwich`; the point term is the smaller of the ball evaluation
+  through E = Mo⁻¹δM and the Loewner forms of :mod:`verify.checkloewner`, which need δ < 1 with
+  −D ⪯ δM ⪯ D ⪯ δ·M_c, not ρ(|E|) < 1), the direct ball evaluation and a mean-value form
   F(z_c) + Σ_v ∂F/∂z_v(Z)·(Z_v − z_c,v) over z = (q_2..q_n, δπ); where it is too loose, the checker bisects
-  that box itself (bounded: :data:`MAX_DEPTH`, :data:`BOX_BUDGET`), and an entry it cannot prove on some piece
-  is *not re-proved* (a failure);
+  that box itself (bounded: :data:`MAX_DEPTH`, :data:`BOX_BUDGET`) — only in q where the point term proves the
+  entries over the whole parameter box — and an entry it cannot prove on some piece is *not re-proved* (a
+  failure);
 * witnesses: inside the real box, lower ≤ |value at the witness| ≤ upper in arb, gap = upper − lower;
 * ξ of both sound formulations, τ, gains and verdict: exact, as for two links (:mod:`verify.check`).
 
@@ -50,6 +54,7 @@ from .checkcore import (
     _spec_hash,
     _value_check,
 )
+from .checkloewner import loewner_uppers
 from .exact import exact_inverse, m_matrix_test, shifted_identity_minus
 from .schema import schema_errors
 
@@ -82,6 +87,8 @@ class BoxEvaluator:
     def __init__(self, arm: ChainArm, kept: list[int]):
         self.arm, self.n, self.kept = arm, arm.n, kept
         self.pi0 = [arm.nominal[k] for k in kept]
+        # (boxes tried, proved) in :meth:`uppers` by the plain evaluation, and by the direct and mean-value forms
+        self.plain_record = self.full_record = (0, 0)
 
     def _basis(self, q, derivatives=False):
         Y, dY = self.arm.basis(q, derivatives)
@@ -121,6 +128,46 @@ class BoxEvaluator:
         second = {"delta_G_M_o": E2 - E - E3R, "delta_G": E2 * G - EG - E3R * G}
         return Mo, G, G + DG, DGMo, DG, second
 
+    def loewner(self, Y, dpi, G=None) -> dict[str, list[list[arb]]] | None:
+        """Uppers of the four matrices over the parameter box ``dpi`` (balls) at Y_k = ``Y`` (at q or over a q
+        ball) by the Loewner forms (:func:`verify.checkloewner.loewner_uppers`), or None where δ < 1 is not
+        proved. ``G`` encloses Mo⁻¹ (computed when not given)."""
+        n = self.n
+        c = [float(b.mid()) for b in dpi]
+        r = [_float_up(b - ck) for b, ck in zip(dpi, c, strict=True)]
+        Mo = _sum(self.pi0, Y, n)
+        centred = all(ck == 0 for ck in c)
+        try:
+            G = _inv(Mo) if G is None else G
+            Mc = Mo if centred else _sum([arb(p) + arb(ck) for p, ck in zip(self.pi0, c, strict=True)], Y, n)
+            Gc = G if centred else _inv(Mc)
+        except ZeroDivisionError:
+            return None
+        up = loewner_uppers(Y, r, Mc, Gc, Mo, G, centred)
+        if up is None:
+            return None
+        absMo = _abs_mat(Mo, n)
+        up["abs_delta_G_abs_M_o"] = [[sum((up["delta_G"][i][k] * absMo[k][j] for k in range(n)), arb(0)).abs_upper()
+                                      for j in range(n)] for i in range(n)]
+        return up
+
+    def point_uppers(self, q, dpi, Y=None) -> dict[str, list[list[arb]]] | None:
+        """Uppers of the four matrices at q over the parameter box ``dpi``: the Loewner forms (:meth:`loewner`),
+        else the ball evaluation through E (:meth:`point`); None when neither is proved.
+
+        Where both are proved the Loewner forms are almost always the tighter (arm3: on every sampled box), and
+        taking the entrywise minimum with the E-form as well changed the checker's enclosures count by 0.3 % for
+        20 % more time."""
+        n = self.n
+        Y = self._basis(q)[0] if Y is None else Y
+        loew = self.loewner(Y, dpi)
+        if loew is not None:
+            return loew
+        try:
+            return _uppers_of(self.point(q, dpi), n)
+        except ZeroDivisionError:
+            return None
+
     def point(self, q, dpi) -> dict[str, arb_mat]:
         """All four matrices and Mo at one point (or directly over balls) q_2..q_n, δπ."""
         n = self.n
@@ -136,66 +183,81 @@ class BoxEvaluator:
 
         Returns None when the box's M cannot be proved invertible. With ``targets`` {name: n×n floats}, the
         mean-value form is skipped when the direct evaluation already proves every entry (of ``entries``,
-        default all) ≤ its target.
+        default all) ≤ its target, and the parameters' split scores are 0 when the point term at the centre of
+        q (:meth:`point_uppers`, over the whole parameter box) proves them.
         """
         n = self.n
         Q = [_ball(a, b) for a, b in zip(qlo, qhi, strict=True)]
         P = [_ball(a, b) for a, b in zip(plo, phi, strict=True)]
-        try:  # the plain ball evaluation first: cheap, and enough on most boxes
-            plain = _uppers_of(self.point(Q, P), n)
-        except ZeroDivisionError:
-            plain = None
-        if plain is not None and targets is not None and not _failing(plain, targets, n, entries):
-            return plain, None
+        plain = None
+        tried, proved = self.plain_record
+        # the plain ball evaluation first: cheap, and enough on most boxes of a short arm; where it keeps failing
+        # (arm3: on every box of its partition) it is skipped, which only changes the cost (the plain form with
+        # the mean-value G below is still tried)
+        if targets is None or tried < 16 or 4 * proved >= tried:
+            try:
+                plain = _uppers_of(self.point(Q, P), n)
+            except ZeroDivisionError:
+                plain = None
+            ok = plain is not None and targets is not None and not _failing(plain, targets, n, entries)
+            self.plain_record = (tried + 1, proved + ok)
+            if ok:
+                return plain, None
         qc, pc = [b.mid() for b in Q], [b.mid() for b in P]
         dq = [b - c for b, c in zip(Q, qc, strict=True)]  # balls around 0 containing Q − q_c
         dp = [b - c for b, c in zip(P, pc, strict=True)]
         try:
-            centre = self.point(qc, pc)
             Yc, _ = self._basis(qc)
             Y, dY = self._basis(Q, derivatives=True)
             Mo_c = _sum(self.pi0, Yc, n)
             dMo = [_sum(self.pi0, dY[v], n) for v in range(len(Q))]
-            pi_box = [arb(a) + b for a, b in zip(self.pi0, P, strict=True)]
-            dMq = [_sum(pi_box, dY[v], n) for v in range(len(Q))]
-            # Mo(Q) ⊂ Mo(q_c) + Σ_v ∂Mo/∂q_v(Q)·(Q_v − q_c,v); M(Z) ⊂ M(z_c) + Σ_v ∂M/∂q_v(Z)·(Q_v − q_c,v)
-            # + Σ_k Y_k(q_c)·(Π_k − π_c,k) (M is linear in π): inverted as mean-value sets (:func:`_inv_mv`)
+            # Mo(Q) ⊂ Mo(q_c) + Σ_v ∂Mo/∂q_v(Q)·(Q_v − q_c,v), inverted as a mean-value set (:func:`_inv_mv`)
             G = _inv_mv(Mo_c, list(zip(dMo, dq, strict=True)))
-            Minv = _inv_mv(centre["M_o"] + _sum(pc, Yc, n),
-                           list(zip(dMq, dq, strict=True)) + list(zip(Yc, dp, strict=True)))
         except ZeroDivisionError:
             return None if plain is None else (plain, None)
         Mo = _sum(self.pi0, Y, n)
+        absMo = _abs_mat(Mo, n)
+        up = plain
+        # the sandwich in q about the point term at q_c first: on the arm3 example it is what proves most boxes,
+        # and then the direct and mean-value forms below are not needed
+        pt = self.point_uppers(qc, P, Yc)
+        sand = None if pt is None else _sandwich(pt, G, Y, dY, dMo, dq, P, n)
+        if sand is not None:
+            sand = {name: [[M[i, j] for j in range(n)] for i in range(n)] for name, M in sand.items()}
+            sand["abs_delta_G_abs_M_o"] = _times_abs(sand["delta_G"], absMo, n)
+            up = _merge(up, sand, absMo, n)
+            if targets is not None and not _failing(up, targets, n, entries):
+                return up, None
+        q_only = pt is not None and targets is not None and not _failing(pt, targets, n, entries)
+        tried, proved = self.full_record
+        if up is not None and q_only and tried >= 16 and 4 * proved < tried:
+            # the direct and mean-value forms below keep failing where the sandwich does (arm3: on every box):
+            # skipped, which only changes the cost; the box is split in q, its widest variable relative to π
+            return up, [float(b.rad()) / np.pi for b in Q] + [0.0] * len(P)
+        try:
+            centre = self.point(qc, pc)
+            pi_box = [arb(a) + b for a, b in zip(self.pi0, P, strict=True)]
+            dMq = [_sum(pi_box, dY[v], n) for v in range(len(Q))]
+            # M(Z) ⊂ M(z_c) + Σ_v ∂M/∂q_v(Z)·(Q_v − q_c,v) + Σ_k Y_k(q_c)·(Π_k − π_c,k) (M is linear in π)
+            Minv = _inv_mv(centre["M_o"] + _sum(pc, Yc, n),
+                           list(zip(dMq, dq, strict=True)) + list(zip(Yc, dp, strict=True)))
+        except ZeroDivisionError:
+            return None if up is None else (up, None)
         DGMo = -(Minv * _sum(P, Y, n))
         DG = DGMo * G
         direct = {"M_o": Mo, "M_inv": Minv, "delta_G": DG, "delta_G_M_o": DGMo,
-                  "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG, n)) * arb_mat(_abs_mat(Mo, n))}
-        up = _uppers_of(direct, n)
+                  "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG, n)) * arb_mat(absMo)}
+        up = _merge(up, _uppers_of(direct, n), absMo, n)
         if plain is None:  # the plain evaluation again, with the mean-value enclosure of G over Q
             try:
                 Mo_, _, Minv_, DGMo_, DG_, second_ = self._core(Y, P, G)
-                plain = _uppers_of({"M_o": Mo_, "M_inv": Minv_, "delta_G": DG_, "delta_G_M_o": DGMo_,
-                                    "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG_, n)) * arb_mat(_abs_mat(Mo_, n)),
-                                    "second": second_}, n)
+                up = _merge(up, _uppers_of({"M_o": Mo_, "M_inv": Minv_, "delta_G": DG_, "delta_G_M_o": DGMo_,
+                                            "abs_delta_G_abs_M_o": arb_mat(_abs_mat(DG_, n)) * arb_mat(absMo),
+                                            "second": second_}, n), absMo, n)
             except ZeroDivisionError:
                 pass
-        if plain is not None:
-            up = {name: [[_min(a, b) for a, b in zip(ra, rb, strict=True)] for ra, rb in zip(up[name], plain[name],
-                                                                                              strict=True)]
-                  for name in MATRIX_BOUNDS}
-        try:
-            sand = _sandwich(_uppers_of(self.point(qc, P), n), G, Y, dY, dMo, dq, P, n)
-        except ZeroDivisionError:
-            sand = None
-        if sand is not None:
-            for name, M in sand.items():
-                up[name] = [[_min(up[name][i][j], M[i, j]) for j in range(n)] for i in range(n)]
-            absMo = _abs_mat(Mo, n)
-            prod = [[sum((up["delta_G"][i][k] * absMo[k][j] for k in range(n)), arb(0)).abs_upper()
-                     for j in range(n)] for i in range(n)]
-            up["abs_delta_G_abs_M_o"] = [[_min(a, b) for a, b in zip(ra, rb, strict=True)]
-                                         for ra, rb in zip(up["abs_delta_G_abs_M_o"], prod, strict=True)]
         if targets is not None and not _failing(up, targets, n, entries):
+            self.full_record = (tried + 1, proved + 1)
             return up, None
         dz = dq + dp
         # ∂/∂q_v: ∂M = Σ π_k ∂Y_k, ∂M⁻¹ = −M⁻¹ ∂M M⁻¹, ∂G = −G ∂Mo G, ΔG = M⁻¹ − G, ΔG·Mo
@@ -240,6 +302,13 @@ class BoxEvaluator:
                 D = derivs[name][v] * h
                 s += sum(float(_upper(D[i, j])) for i in range(n) for j in range(n))
             score.append(s)
+        if targets is not None:
+            self.full_record = (tried + 1, proved + (not _failing(out, targets, n, entries)))
+        if q_only:
+            # the point term at q_c already proves every entry over the whole parameter box (the Loewner forms
+            # need no parameter splitting): what is left is the spread in q, which splitting q shrinks. On the
+            # arm3 example this takes the bisected boxes from ~19 enclosures each to ~3.
+            score[len(Q):] = [0.0] * len(P)
         return out, score
 
 
@@ -307,6 +376,24 @@ def _sum(coef, mats, n: int) -> arb_mat:
     return out
 
 
+def _times_abs(U, absMo, n: int) -> list[list[arb]]:
+    """Uppers of U·|Mo| for U ≥ 0 (uppers of |ΔG|): a bound of |ΔG|·|Mo|."""
+    return [[sum((U[i][k] * absMo[k][j] for k in range(n)), arb(0)).abs_upper() for j in range(n)]
+            for i in range(n)]
+
+
+def _merge(a, b, absMo, n: int):
+    """The entrywise smaller of two sets of uppers of the four matrices (either may be None), with |ΔG|·|Mo|
+    also bounded through the smaller |ΔG|."""
+    if a is None or b is None:
+        return b if a is None else a
+    up = {name: [[_min(x, y) for x, y in zip(ra, rb, strict=True)] for ra, rb in zip(a[name], b[name], strict=True)]
+          for name in MATRIX_BOUNDS}
+    up["abs_delta_G_abs_M_o"] = [[_min(x, y) for x, y in zip(ra, rb, strict=True)] for ra, rb in
+                                 zip(up["abs_delta_G_abs_M_o"], _times_abs(up["delta_G"], absMo, n), strict=True)]
+    return up
+
+
 def _upper(x: arb) -> arb:
     return x.abs_upper() if x.is_finite() else arb("inf")
 
@@ -335,7 +422,7 @@ def _square(dpi, A, n: int) -> arb_mat:
     """E² for E = Σ_k δπ_k A_k: Σ_k δπ_k² A_k² + Σ_{k<l} δπ_k δπ_l (A_k A_l + A_l A_k), each pair summed first."""
     out = arb_mat(n, n)
     for k in range(len(A)):
-        out = out + (A[k] * A[k]) * (dpi[k] ** 2)
+        out = out + (A[k] * A[k]) * (dpi[k] * dpi[k])  # not dpi ** 2: arb's power of a ball about 0 is nan
         for m in range(k + 1, len(A)):
             out = out + (A[k] * A[m] + A[m] * A[k]) * (dpi[k] * dpi[m])
     return out
@@ -386,9 +473,15 @@ def _sandwich(P, G, Y, dY, dMo, dq, dpi, n: int, iterations: int = 40):
 
     U = Pm
     for _ in range(iterations):
-        U = phi(U)
-        if not finite(U):
+        V = phi(U)
+        if not finite(V):
             return None
+        # φ is monotone and U starts at P ≤ φ(P), so the iterates increase; once they stop moving (relative
+        # 2⁻⁴⁰) the candidate below is as good as after all iterations. Only the test φ(cand) < cand proves.
+        done = all(V[i, j] <= U[i, j] * arb(1 + 2.0**-40) for i in range(n) for j in range(n))
+        U = V
+        if done:
+            break
     cand = _upper_mat(U * arb(1 + 2.0**-30) + arb(2.0**-1000), n)
     F = phi(cand)
     if not (finite(F) and all(F[i, j] < cand[i, j] for i in range(n) for j in range(n))):
