@@ -157,11 +157,18 @@ def loewner_uppers(Y: list[arb_mat], r: list[float], Mc: arb_mat, Gc: arb_mat, M
         if third and id(P) not in quads:  # M⁻¹ and ΔG share P = G_c
             # sup|(E²P)_ij| over the box: E²P = Σ_k δ_k² A_k²P + Σ_{k<l} δ_k δ_l (A_k A_l + A_l A_k)P, each pair
             # multiplied into P before taking |·|, so its cancellations are kept
-            quad = arb_mat(n, n)
+            # The squares δ_k² ∈ [0, r_k²] have one sign: only their positive parts can raise the sup and only
+            # their negative parts lower the inf, so |Σ_k δ_k² T_k| ≤ max(Σ r_k² T_k⁺, Σ r_k² T_k⁻).
+            pos, neg, quad = arb_mat(n, n), arb_mat(n, n), arb_mat(n, n)
             for k in range(len(A)):
-                quad = quad + _abs(AA[k][k] * P, n) * (rb[k] * rb[k])
+                T = AA[k][k] * P
+                w = rb[k] * rb[k]
+                pos = pos + arb_mat([[_nonneg(T[i, j]) for j in range(n)] for i in range(n)]) * w
+                neg = neg + arb_mat([[_nonneg(-T[i, j]) for j in range(n)] for i in range(n)]) * w
                 for m in range(k + 1, len(A)):
                     quad = quad + _abs((AA[k][m] + AA[m][k]) * P, n) * (rb[k] * rb[m])
+            quad = quad + arb_mat([[_max(pos[i, j].abs_upper(), neg[i, j].abs_upper()) for j in range(n)]
+                                   for i in range(n)])
             quads[id(P)] = quad
         quad = quads.get(id(P))
         ent = [[None] * n for _ in range(n)]
@@ -189,3 +196,8 @@ def _abs(M: arb_mat, n: int) -> arb_mat:
 
 def _min(a: arb, b: arb) -> arb:
     return a if a <= b else b
+
+
+def _max(a: arb, b: arb) -> arb:
+    """The larger of two exact (radius-0) arbs."""
+    return a if a >= b else b
