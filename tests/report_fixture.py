@@ -155,17 +155,24 @@ def fixture_sim(folder: Path, cert: dict[str, Any], dt: float = 0.01) -> dict[st
 
 # --- n joints: a real chain certificate (cached) and a synthetic simulation in the layout of s2_contract.md ------
 @functools.cache
-def chain_certificate(path: str, max_boxes: int, q: tuple[tuple[float, float], ...] | None = None) -> dict[str, Any]:
+def chain_certificate(path: str, max_boxes: int, q: tuple[tuple[float, float], ...] | None = None,
+                      scale: float = 1.0) -> dict[str, Any]:
     """The real certificate of the n-link engine for the spec at ``path`` with a reduced bound budget (and, given
-    ``q``, narrower q ranges): a test copy of the spec, certified as ``python -m verify.bounds`` does."""
+    ``q``, narrower q ranges; given ``scale``, every relative uncertainty of masses, inertias and payload times
+    it): a test copy of the spec, certified as ``python -m verify.bounds`` does."""
     from verify import certify
     from verify.spec import load_spec
 
     spec = load_spec(path)
     spec = dataclasses.replace(spec, bounds=dataclasses.replace(spec.bounds, max_boxes=max_boxes))
+    u = spec.uncertainty
     if q is not None:
-        spec = dataclasses.replace(spec, uncertainty=dataclasses.replace(spec.uncertainty, q=q))
-    return certify(spec)  # the n-link engine for a chain
+        u = dataclasses.replace(u, q=q)
+    if scale != 1.0:
+        u = dataclasses.replace(u, mass=tuple(c * scale for c in u.mass),
+                                inertia=tuple(c * scale for c in u.inertia) if u.inertia else u.inertia,
+                                payload=u.payload * scale)
+    return certify(dataclasses.replace(spec, uncertainty=u))  # the n-link engine for a chain
 
 
 def _tip(lengths: np.ndarray, q: np.ndarray) -> np.ndarray:

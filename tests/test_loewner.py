@@ -157,3 +157,17 @@ def test_pinocchio_peer_is_the_chain_model():
     M = crba(model, data, np.concatenate([[0.0], q]))
     assert np.allclose(np.einsum("k,kij->ij", basis.pi_nominal, Y), M, rtol=1e-12, atol=1e-12)
     assert pin is not None
+
+
+def test_partition_json_says_null_where_rho_is_not_proved():
+    """A box proved by the Loewner forms alone has no proved ρ(Ē) < 1: its ``rho`` is null, and the certificate
+    stays strict JSON (an inf there used to make ``verify.bounds`` fail while writing)."""
+    import json
+
+    from verify.bnb import Partition
+
+    z = np.zeros((2, 1))
+    part = Partition(z, z + 1, z, z + 1, {"M_inv": np.ones((2, 2, 2))}, np.array([np.inf, 0.5]))
+    doc = part.to_json()
+    assert doc["rho"] == [None, 0.5]
+    json.dumps(doc, allow_nan=False)

@@ -27,6 +27,9 @@ ROOT = Path(__file__).resolve().parents[1]
 ARM2 = "examples/nlink/arm2_vertical.toml"
 ARM3 = "examples/nlink/arm3.toml"
 ARM3_Q = ((0.3, 1.2), (0.3, 1.2))  # the test copy of arm3: narrower q ranges, so that 400 boxes give finite bounds
+# and 1.4× its uncertainty: since the Loewner forms (session 3) the narrow copy is certified at 400 boxes, and
+# this report needs bounds that are finite but too loose to decide (ρ of the attained values 0.72 < τ)
+ARM3_SCALE = 1.4
 SIM_FIGURES = ("path", "error", "torque", "sliding", "gain")
 
 # every test here builds on a real chain certificate (15 to 30 s to compute)
@@ -49,7 +52,7 @@ def arm2(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def arm3(tmp_path_factory):
-    return _build(tmp_path_factory.mktemp("arm3"), chain_certificate(ARM3, 400, ARM3_Q))
+    return _build(tmp_path_factory.mktemp("arm3"), chain_certificate(ARM3, 400, ARM3_Q, ARM3_SCALE))
 
 
 def _table(content: dict, tid: str) -> dict:

@@ -57,7 +57,7 @@ class Partition:
     plo: np.ndarray  # (B, p)
     phi: np.ndarray
     upper: dict[str, np.ndarray]  # name -> (B, n, n)
-    rho: np.ndarray  # (B,) proved bound of ρ(Ē_c) per box
+    rho: np.ndarray  # (B,) proved bound of ρ(Ē_c) per box (inf: not proved; the box may be proved otherwise)
     mirror: bool = False  # the boxes cover Q ∩ {q2 ≥ 0} only; M(−q) = M(q) and Q = −Q give the rest
 
     def __len__(self) -> int:
@@ -70,7 +70,8 @@ class Partition:
             "q": np.stack([self.qlo, self.qhi], axis=-1).tolist(),
             "delta_pi": np.stack([self.plo, self.phi], axis=-1).tolist(),
             "upper": {k: v.tolist() for k, v in self.upper.items()},
-            "rho": self.rho.tolist(),
+            # null where ρ(Ē) < 1 is not proved: such a box is proved by the Loewner forms (JSON has no inf)
+            "rho": [float(v) if np.isfinite(v) else None for v in self.rho],
         }
         if self.mirror:
             out["mirror"] = True
