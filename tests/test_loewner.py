@@ -11,7 +11,6 @@ import itertools
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 import pytest
 from flint import arb
 from test_chain_pinocchio import crba, pinocchio_model
@@ -156,7 +155,6 @@ def test_pinocchio_peer_is_the_chain_model():
     model, data = pinocchio_model(spec.arm)
     M = crba(model, data, np.concatenate([[0.0], q]))
     assert np.allclose(np.einsum("k,kij->ij", basis.pi_nominal, Y), M, rtol=1e-12, atol=1e-12)
-    assert pin is not None
 
 
 def test_partition_json_says_null_where_rho_is_not_proved():

@@ -475,7 +475,6 @@ def _loewner_radius(Y, Mc, r, pc=None, psd=False):
     the proof needs a narrow box, as the interval hull of an ill-conditioned M_c soon holds singular members).
     """
     B, p, n, _ = Y[0].shape
-    m, rad = _midrad(Y)
     I = np.eye(n)
     delta = np.full(B, np.inf)
     with np.errstate(all="ignore"):
@@ -486,6 +485,7 @@ def _loewner_radius(Y, Mc, r, pc=None, psd=False):
             D = _combine(r, r, Y)
             test = np.ones(B, dtype=bool)
         else:
+            m, rad = _midrad(Y)
             eps = _up(1e-9 * np.max(np.abs(m), axis=(2, 3)) + 2.0 * n * np.max(rad, axis=(2, 3)) + 1e-300)  # (B, p)
             test = np.ones(B, dtype=bool)
             for k in range(p):
@@ -592,11 +592,10 @@ def enclose(basis, qlo: np.ndarray, qhi: np.ndarray, plo: np.ndarray | None = No
             lo, hi = _down(lo + t[0]), _up(hi + t[1])
         Y = (np.maximum(Y[0], lo), np.minimum(Y[1], hi))
         mv = (Yp, dY, rad)
-    # the second-order term (pairs of parameters) pays over Q too since the Loewner remainder (third order) uses it
-    second = None
+    # the second-order term (pairs of parameters, _forms' default) pays over Q too: the Loewner remainder uses it
     fast = fast and mean_value
     upper, theta, ok, Ebar, weight, Mo, G, X = _forms(basis, Y, plo, phi, direct and not fast, mv,
-                                                      second_order=second, inverse=not fast,
+                                                      inverse=not fast,
                                                       only="delta_G_M_o" if fast else None)
     if fast:
         point = _forms(basis, mv[0], plo, phi, direct)[0]
@@ -806,10 +805,10 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True,
     P_Mo = imatmul(Gc, Mo)
     P_Mo = (np.maximum(P_Mo[0], _down(I - cA[1])), np.minimum(P_Mo[1], _up(I - cA[0])))
     P_Mo = (np.where(centred[:, None, None], I, P_Mo[0]), np.where(centred[:, None, None], I, P_Mo[1]))
-    cases = {
-        "M_inv": (P_I, _abs_upper(P_I)),
-        "delta_G": (P_I, np.where(centred[:, None, None], zero, _abs_upper(_sub(P_I, (Glo, Ghi))))),
-        "delta_G_M_o": (P_Mo, np.where(centred[:, None, None], zero, _abs_upper(_sub(P_Mo, (I, I))))),
+    cases = {  # name: (P = G_c·W, head ≥ |P − V|, W; None for W = I)
+        "M_inv": (P_I, _abs_upper(P_I), None),
+        "delta_G": (P_I, np.where(centred[:, None, None], zero, _abs_upper(_sub(P_I, (Glo, Ghi)))), None),
+        "delta_G_M_o": (P_Mo, np.where(centred[:, None, None], zero, _abs_upper(_sub(P_Mo, (I, I)))), Mo),
     }
     p = r.shape[1]
     second = (p <= 9) if second_order is None else second_order
@@ -833,9 +832,8 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True,
         s_ki = np.maximum(np.diagonal(imatmul(imatmul(A, A), Gc4)[1], axis1=2, axis2=3), 0.0)  # (B, p, n)
         alpha = np.minimum(_up(d2[:, None] * np.diagonal(Gc[1], axis1=1, axis2=2)),
                            _sq_up(_wsum_upper_b(r, _up(np.sqrt(s_ki)))))
-    weights = {"M_inv": None, "delta_G": None, "delta_G_M_o": Mo}
     upper = {}
-    for name, (P, head) in cases.items():
+    for name, (P, head, W) in cases.items():
         full = only is None or name == only
         P4 = (P[0][:, None], P[1][:, None])
         unit = name == "delta_G_M_o" and bool(np.all(centred))  # P = G·Mo = I exactly: no products needed
@@ -852,7 +850,6 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True,
             u2 = _up(_up(_up(head + lin) + quad) + umatmul(S3, _abs_upper(P)))
             upper[name] = np.minimum(upper[name], np.where(ok[:, None, None], u2, _INF))
         with np.errstate(all="ignore"):
-            W = weights[name]
             WP = P if W is None else imatmul(W, P)  # Wᵀ G_c W (W symmetric)
             t_kj = np.maximum(_sum_out(*_imul(mul(Y), AP), 2)[1], 0.0)  # (B, p, n)
             beta = np.minimum(_up(d2[:, None] * np.diagonal(WP[1], axis1=1, axis2=2)),
