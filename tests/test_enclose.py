@@ -275,13 +275,18 @@ def test_partition_covers_the_box_and_proves_the_uppers(paper_result):
     # ... without overlapping interiors, so their union (closed, of full measure) is the box
     overlap = np.all((lo[:, None] < hi[None]) & (lo[None] < hi[:, None]), axis=2)
     assert overlap.sum() == len(part)
-    # the uppers are the largest box uppers, and each box's enclosure is reproduced from its box alone
+    # the uppers are the largest box uppers, and each box's enclosure is reproduced from its box alone, except
+    # where the box keeps an ancestor's smaller upper (flagged ``inherited``: the box's own enclosure is larger)
     for name in en.QUANTITIES:
         assert np.array_equal(part.upper[name].max(axis=0), np.asarray(res.bounds[name].upper))
     pick = np.random.default_rng(7).choice(len(part), 50, replace=False)
     again = en.enclose(basis, part.qlo[pick], part.qhi[pick], part.plo[pick], part.phi[pick])
+    own = ~part.inherited[pick]
+    assert own.sum() >= 25
     for name in en.QUANTITIES:
-        assert np.array_equal(again.upper[name], part.upper[name][pick]), name
+        assert np.array_equal(again.upper[name][own], part.upper[name][pick][own]), name
+        assert np.all(again.upper[name] >= part.upper[name][pick]), name
+    assert any(np.any(again.upper[k][~own] > part.upper[k][pick][~own]) for k in en.QUANTITIES) or own.all()
     doc = json.loads(json.dumps(res.to_json()))
     assert len(doc["partition"]["q"]) == len(part) and len(doc["partition"]["q"][0][0]) == 2
 

@@ -107,10 +107,11 @@ class ChainArm:
         cols += [(arb(0), arb(0))] * (self.n - link - 1)
         return arb_mat([[c[0] for c in cols], [c[1] for c in cols]])
 
-    def basis(self, q_rel, derivatives: bool = False) -> tuple[list[arb_mat], list[list[arb_mat]]]:
+    def basis(self, q_rel, derivatives: bool = False, second: bool = False):
         """Y_k(q) for every parameter (in :attr:`names` order) at q_2..q_n (balls), q_1 = 0.
 
-        Returns ``(Y, dY)`` with dY[v][k] = ∂Y_k/∂q_{v+2} (empty unless ``derivatives``).
+        Returns ``(Y, dY)`` with dY[v][k] = ∂Y_k/∂q_{v+2} (empty unless ``derivatives``); with ``second`` also
+        d2Y[u][v][k] = ∂²Y_k/∂q_{u+2}∂q_{v+2}, as ``(Y, dY, d2Y)``.
 
         (JᵀJ)_ab is the dot product of columns a and b, (p − o_a)·(p − o_b) (a quarter turn keeps dot products),
         evaluated as Σ ℓ_k ℓ_l u_k·u_l with u_k·u_l = cos(θ_k − θ_l), θ_k − θ_l = q_{l+2} + … + q_{k+1}: the same
@@ -118,7 +119,7 @@ class ChainArm:
         cos² + sin² = 1 (the ball product of the two would, and M⁻¹ of such an M is far too wide).
         """
         n = self.n
-        d = n - 1 if derivatives else 0
+        d = n - 1 if (derivatives or second) else 0
         q = [arb(0), *q_rel]
         C, S = {}, {}
         for k in range(n):
@@ -131,33 +132,48 @@ class ChainArm:
             m = len(levers)
             Y = [[arb(0)] * n for _ in range(n)]
             dY = [[[arb(0)] * n for _ in range(n)] for _ in range(d)]
+            d2Y = [[[[arb(0)] * n for _ in range(n)] for _ in range(d)] for _ in range(d if second else 0)]
             for a in range(m):
                 for b in range(a + 1):
                     val = arb(0)
                     der = [arb(0)] * d
+                    der2 = [[arb(0)] * d for _ in range(d if second else 0)]
                     for x, k in levers[a]:
                         for y, l_ in levers[b]:
                             w = x * y
                             val += w * C[k, l_]
                             lo_, hi_ = min(k, l_), max(k, l_)
-                            for v in range(d):  # ∂cos(θ_hi − θ_lo)/∂q_{v+2} = −sin(…) when lo < v+1 ≤ hi
-                                if lo_ < v + 1 <= hi_:
+                            # cos(θ_hi − θ_lo) depends on q_{v+2} when lo < v+1 ≤ hi: ∂ = −sin(…), ∂² = −cos(…)
+                            on = [lo_ < v + 1 <= hi_ for v in range(d)]
+                            for v in range(d):
+                                if on[v]:
                                     der[v] -= w * S[k, l_]
+                                    for u in range(len(der2)):
+                                        if on[u]:
+                                            der2[u][v] -= w * C[k, l_]
                     Y[a][b] = Y[b][a] = val
                     for v in range(d):
                         dY[v][a][b] = dY[v][b][a] = der[v]
-            return arb_mat(Y), [arb_mat(D) for D in dY]
+                        for u in range(len(der2)):
+                            d2Y[u][v][a][b] = d2Y[u][v][b][a] = der2[u][v]
+            return arb_mat(Y), [arb_mat(D) for D in dY], [[arb_mat(D) for D in row] for row in d2Y]
 
         Y, dY = [], [[] for _ in range(d)]
+        d2Y = [[[] for _ in range(d)] for _ in range(d if second else 0)]
+        zero = arb_mat(n, n)
         grams = [gram(self._levers(i, self.r[i])) for i in range(n)]  # m_i
         grams += [(arb_mat([[1 if a <= i and b <= i else 0 for b in range(n)] for a in range(n)]),
-                   [arb_mat(n, n)] * d) for i in range(n)]  # I_i: the angular Jacobian is constant
+                   [zero] * d, [[zero] * d for _ in range(len(d2Y))]) for i in range(n)]  # I_i: constant
         grams.append(gram(self._levers(n - 1, self.L[n - 1])))  # m_payload at the tip
-        for G, dG in grams:
+        for G, dG, d2G in grams:
             Y.append(G)
             for v in range(d):
                 dY[v].append(dG[v])
-        return Y, dY
+                for u in range(len(d2Y)):
+                    d2Y[u][v].append(d2G[u][v])
+        if not derivatives and not second:
+            dY = []
+        return (Y, dY, d2Y) if second else (Y, dY)
 
     def mass_matrix(self, q, pi=None) -> arb_mat:
         """M(q; π) at q_1..q_n (balls; only q_2..q_n matter), π in :attr:`names` order (default nominal)."""

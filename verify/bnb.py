@@ -59,6 +59,9 @@ class Partition:
     upper: dict[str, np.ndarray]  # name -> (B, n, n)
     rho: np.ndarray  # (B,) proved bound of ρ(Ē_c) per box (inf: not proved; the box may be proved otherwise)
     mirror: bool = False  # the boxes cover Q ∩ {q2 ≥ 0} only; M(−q) = M(q) and Q = −Q give the rest
+    # (B,) True where some upper is an ancestor's (smaller than the box's own enclosure; mean-value forms are not
+    # inclusion-monotone): proved on a box that contains this one; elsewhere the box's own enclosure reproduces it
+    inherited: np.ndarray | None = None
 
     def __len__(self) -> int:
         return self.qlo.shape[0]
@@ -372,6 +375,7 @@ def bound_basis(
     U = _flat(enc.upper)  # (B, E)
     Upt = _flat(enc.point)  # the same at each box's centre q: U − Upt is what the width of Q costs
     rho, W = enc.rho, enc.weight
+    inherited = np.zeros(U.shape[0], dtype=bool)
     # Each δπ_k's share of Ē, at the centre of Q (finite even where the root box is not yet proved).
     qc = 0.5 * qlo + 0.5 * qhi
     w0 = enclose(basis, qc[None], qc[None], BPlo, BPhi, direct=False, mean_value=False).weight[0]
@@ -488,7 +492,10 @@ def bound_basis(
         BPlo = np.vstack([BPlo[keep], clo[:, d:]])
         BPhi = np.vstack([BPhi[keep], chi[:, d:]])
         # A child lies in its parent, so the parent's upper holds on it: keep the smaller (the uppers never grow).
-        U = np.vstack([U[keep], np.minimum(_flat(enc.upper), np.vstack([U[chosen], U[chosen]]))])
+        own, parent = _flat(enc.upper), np.vstack([U[chosen], U[chosen]])
+        U = np.vstack([U[keep], np.minimum(own, parent)])
+        inherited = np.concatenate([inherited[keep], np.any(parent < own, axis=1)
+                                    | np.concatenate([inherited[chosen], inherited[chosen]])])
         Upt = np.vstack([Upt[keep], _flat(enc.point)])
         rho = np.concatenate([rho[keep], enc.rho])
         W = np.vstack([W[keep], enc.weight])
@@ -529,7 +536,7 @@ def bound_basis(
         bounds[name] = MatrixBound(tuple(rows_))
     part = Partition(BQlo, BQhi, BPlo, BPhi,
                      {name: U[:, i * n * n:(i + 1) * n * n].reshape(-1, n, n) for i, name in enumerate(QUANTITIES)},
-                     rho, mirror)
+                     rho, mirror, inherited)
     total = time.perf_counter() - t0
     clock["pool"] = total - sum(clock.values())
     return EngineResult(bounds, part, evaluated, total, rel, clock)

@@ -94,6 +94,10 @@ class BoxEvaluator:
         Y, dY = self.arm.basis(q, derivatives)
         return [Y[k] for k in self.kept], [[row[k] for k in self.kept] for row in dY]
 
+    def _second(self, q):
+        """∂²Y_k/∂q_u∂q_v over q (balls), d2Y[u][v][k], for the kept parameters."""
+        return [[[row[k] for k in self.kept] for row in rows] for rows in self.arm.basis(q, second=True)[2]]
+
     def _core(self, Y, dpi, G=None):
         """Mo, G = Mo⁻¹, M⁻¹, ΔG·Mo, ΔG from Y_k (balls) and δπ (balls), through E = Mo⁻¹δM = Σ_k δπ_k A_k.
 
@@ -151,22 +155,27 @@ class BoxEvaluator:
                                       for j in range(n)] for i in range(n)]
         return up
 
-    def point_uppers(self, q, dpi, Y=None) -> dict[str, list[list[arb]]] | None:
-        """Uppers of the four matrices at q over the parameter box ``dpi``: the Loewner forms (:meth:`loewner`),
-        else the ball evaluation through E (:meth:`point`); None when neither is proved.
+    def point_uppers(self, q, dpi, Y=None, targets=None, entries=None) -> dict[str, list[list[arb]]] | None:
+        """Uppers of the four matrices at q over the parameter box ``dpi``: the Loewner forms (:meth:`loewner`)
+        and the ball evaluation through E (:meth:`point`), entrywise the smaller; None when neither is proved.
 
-        Where both are proved the Loewner forms are almost always the tighter (arm3: on every sampled box), and
-        taking the entrywise minimum with the E-form as well changed the checker's enclosures count by 0.3 % for
-        20 % more time."""
+        Where both are proved the Loewner forms are almost always the tighter (arm3: on every sampled box), so
+        with ``targets`` the E-form is evaluated only when the Loewner forms leave some entry (of ``entries``)
+        above its target (taking both everywhere cost 20 % more time on arm3). Near a zero or an exactly
+        attained entry the E-form can be the tighter (a 2-link arm: 1/9 exactly where the Loewner form's
+        Cauchy–Schwarz remainder leaves 0.1122)."""
         n = self.n
         Y = self._basis(q)[0] if Y is None else Y
         loew = self.loewner(Y, dpi)
-        if loew is not None:
+        if loew is not None and targets is not None and not _failing(loew, targets, n, entries):
             return loew
         try:
-            return _uppers_of(self.point(q, dpi), n)
+            plain = _uppers_of(self.point(q, dpi), n)
         except ZeroDivisionError:
-            return None
+            return loew
+        if loew is None:
+            return plain
+        return _merge(loew, plain, _abs_mat(_sum(self.pi0, Y, n), n), n)
 
     def point(self, q, dpi) -> dict[str, arb_mat]:
         """All four matrices and Mo at one point (or directly over balls) q_2..q_n, δπ."""
@@ -220,8 +229,16 @@ class BoxEvaluator:
         up = plain
         # the sandwich in q about the point term at q_c first: on the arm3 example it is what proves most boxes,
         # and then the direct and mean-value forms below are not needed
-        pt = self.point_uppers(qc, P, Yc)
-        sand = None if pt is None else _sandwich(pt, G, Y, dY, dMo, dq, P, n)
+        pt = self.point_uppers(qc, P, Yc, targets, entries)
+        sand = None
+        if pt is not None:
+            # ∂A_k/∂q bounded about q_c (the plain product G(Q)·(…) loses up to cond(Mo)² on a box)
+            dYc = self._basis(qc, derivatives=True)[1]
+            try:
+                x = _derivative_bound(Yc, dYc, self._second(Q), G, Y, dMo, dq, self.pi0, n)
+            except ZeroDivisionError:
+                x = None
+            sand = _sandwich(pt, G, Y, dY, dMo, dq, P, n, derivative=x)
         if sand is not None:
             sand = {name: [[M[i, j] for j in range(n)] for i in range(n)] for name, M in sand.items()}
             sand["abs_delta_G_abs_M_o"] = _times_abs(sand["delta_G"], absMo, n)
@@ -433,7 +450,66 @@ def _upper_mat(M: arb_mat, n: int) -> arb_mat:
     return arb_mat([[_upper(M[i, j]) for j in range(n)] for i in range(n)])
 
 
-def _sandwich(P, G, Y, dY, dMo, dq, dpi, n: int, iterations: int = 40):
+def _derivative_bound(Yc, dYc, d2Y, G, Y, dMo, dq, pi0, n: int, iterations: int = 30):
+    """Uppers x[v][k] ≥ |∂A_k/∂q_v| over Q (A_k = Mo⁻¹Y_k), or None, by a preconditioned mean-value form.
+
+    With a point C ≈ Mo(q_c)⁻¹ and R(q) = I − C·Mo(q), Mo·∂_vA_k = ∂_vY_k − ∂_vMo·A_k gives
+    ∂_vA_k = C(∂_vY_k − ∂_vMo·A_k) + R·∂_vA_k at every q of Q, and the first term lies in its value at q_c
+    plus Σ_u (C·∂²_uvY_k − (C·∂²_uvMo)·A_k − (C·∂_vMo)·∂_uA_k)(Q)·(Q_u − q_c,u) (mean-value theorem). In absolute
+    values: x ≤ b + K x with b_vk = |C(∂_vY_k − ∂_vMo·A_k)(q_c)| + Σ_u h_u|C·∂²_uvY_k − (C·∂²_uvMo)·A_k|(Q) and
+    (K x)_vk = |R|x_vk + Σ_u h_u|C·∂_vMo|x_uk, K ≥ 0. A candidate y > 0 (floats, by iteration) with b + K y < y,
+    checked in arb, gives ρ(K) < 1 (Collatz–Wielandt), so ρ(|R|) < 1, Mo is nonsingular on Q and x is finite, and
+    then (I − K)x ≤ b gives x ≤ (I − K)⁻¹b ≤ y: x ≤ b + K y. ``G`` encloses Mo⁻¹ over Q, ``Y``, ``dMo``, ``d2Y``
+    over Q; ``Yc``, ``dYc`` at q_c; ``dq`` balls around 0 containing Q − q_c.
+    """
+    d, p = len(dq), len(Y)
+    Mo_c = _sum(pi0, Yc, n)
+    C = Mo_c.mid().inv().mid()
+    Gc = _inv(Mo_c)
+    h = [b.abs_upper() for b in dq]
+    R = _identity(n) - C * Mo_c
+    for v in range(d):
+        R = R - (C * dMo[v]) * dq[v]
+    A = [G * Yk for Yk in Y]
+    Ac = [Gc * Yk for Yk in Yc]
+    b = [[None] * p for _ in range(d)]
+    for v in range(d):
+        CdMoc = C * _sum(pi0, dYc[v], n)
+        Cd2Mo = [C * _sum(pi0, d2Y[u][v], n) for u in range(d)]
+        for k in range(p):
+            t = _upper_mat(C * dYc[v][k] - CdMoc * Ac[k], n)
+            for u in range(d):
+                t = t + _upper_mat(C * d2Y[u][v][k] - Cd2Mo[u] * A[k], n) * h[u]
+            b[v][k] = _upper_mat(t, n)
+    Rbar = _upper_mat(R, n)
+    K = [_upper_mat(C * dMo[v], n) for v in range(d)]
+    floats = lambda M: np.array([[_float_up(M[i, j]) for j in range(n)] for i in range(n)])  # noqa: E731
+    bf = np.array([[floats(b[v][k]) for k in range(p)] for v in range(d)])  # (d, p, n, n)
+    if not np.all(np.isfinite(bf)):
+        return None
+    Rf, Kf, hf = floats(Rbar), np.array([floats(Kv) for Kv in K]), np.array([float(x) for x in h])
+    y = np.zeros_like(bf)
+    with np.errstate(all="ignore"):
+        for _ in range(iterations):
+            y = bf + Rf @ y + np.einsum("vij,ukjl,u->vkil", Kf, y, hf)
+        cand = y * (1 + 2.0**-30) + 2.0**-1000
+    if not np.all(np.isfinite(cand)):
+        return None
+    Y_ = [[arb_mat(cand[v, k].tolist()) for k in range(p)] for v in range(d)]
+    out = [[None] * p for _ in range(d)]
+    for v in range(d):
+        for k in range(p):
+            s = b[v][k] + Rbar * Y_[v][k]
+            for u in range(d):
+                s = s + K[v] * Y_[u][k] * h[u]
+            s = _upper_mat(s, n)
+            if not all(s[i, j] < Y_[v][k][i, j] for i in range(n) for j in range(n)):
+                return None
+            out[v][k] = s
+    return out
+
+
+def _sandwich(P, G, Y, dY, dMo, dq, dpi, n: int, iterations: int = 40, derivative=None):
     """Uppers of |ΔG·Mo|, |ΔG|, |M⁻¹| over a box Q × Π' by the mean-value theorem in q through E = Mo⁻¹δM.
 
     F = M⁻¹δM = (I + E)⁻¹E has ∂F/∂q_v = (I − F)(∂E/∂q_v)(I − F) with ∂E/∂q_v = Σ_k δπ_k G(∂Y_k/∂q_v −
@@ -446,7 +522,8 @@ def _sandwich(P, G, Y, dY, dMo, dq, dpi, n: int, iterations: int = 40):
     |ΔG| ≤ F*·|G| and ≤ |ΔG(q_c)| + Σ_v h_v ((I + F*)D_v(I + F*)|G| + F*|G ∂Mo/∂q_v G|), and |M⁻¹| ≤ |G| + |ΔG|.
 
     ``P`` are the uppers at (q_c, Π') (:func:`_uppers_of`); ``G`` encloses Mo⁻¹ over Q; ``Y``, ``dY``, ``dMo``
-    over Q; ``dq`` balls around 0 containing Q − q_c; ``dpi`` the parameter box. None when φ(U) < U fails.
+    over Q; ``dq`` balls around 0 containing Q − q_c; ``dpi`` the parameter box; ``derivative`` (optional)
+    uppers of |∂A_k/∂q_v| over Q (:func:`_derivative_bound`), the smaller is used. None when φ(U) < U fails.
     """
     d = len(dq)
     I = _identity(n)
@@ -457,7 +534,10 @@ def _sandwich(P, G, Y, dY, dMo, dq, dpi, n: int, iterations: int = 40):
     for v in range(d):
         Dv = arb_mat(n, n)
         for k in range(len(Y)):
-            Dv = Dv + _upper_mat(G * (dY[v][k] - dMo[v] * A[k]), n) * w[k]
+            Xk = _upper_mat(G * (dY[v][k] - dMo[v] * A[k]), n)
+            if derivative is not None:
+                Xk = arb_mat([[_min(Xk[i, j], derivative[v][k][i, j]) for j in range(n)] for i in range(n)])
+            Dv = Dv + Xk * w[k]
         D.append(_upper_mat(Dv, n))
     Pm = arb_mat(P["delta_G_M_o"])
 

@@ -110,6 +110,8 @@ class _Functions:
     program: Program
     jac_program: Program  # q -> (p·n², d): ∂Y_k/∂q_i
     maps: dict = field(default_factory=dict)  # N -> float_fn.map(N)
+    jacobian: ca.Function | None = None  # the function of jac_program (its own derivative is built on demand)
+    hessian: list = field(default_factory=list)  # [Program of q -> (p·n²·d, d): ∂²Y_k/∂q_j∂q_i], once built
 
 
 _CACHE: dict[int, tuple[object, _Functions]] = {}
@@ -127,7 +129,7 @@ def basis_functions(basis) -> _Functions:
     out = ca.vertcat(*[ca.vec(ca.densify(ca.SX(Y))) for Y in basis.Y])
     f = ca.Function("Y_basis", [basis.q], [out])
     J = ca.Function("Y_basis_q", [basis.q], [ca.densify(ca.jacobian(out, basis.q))])
-    fns = _Functions(n, p, int(basis.q.numel()), f, Program(f), Program(J))
+    fns = _Functions(n, p, int(basis.q.numel()), f, Program(f), Program(J), jacobian=J)
     if len(_CACHE) > 32:
         _CACHE.clear()
     _CACHE[id(basis)] = (basis, fns)
@@ -185,6 +187,27 @@ def basis_jacobian_intervals(basis, qlo: np.ndarray, qhi: np.ndarray) -> tuple[n
     lo = np.stack([_unstack(lo[i], f.p, f.n) for i in range(f.d)], axis=1)
     hi = np.stack([_unstack(hi[i], f.p, f.n) for i in range(f.d)], axis=1)
     return _widen(basis, lo, hi)
+
+
+def basis_hessian_intervals(basis, qlo: np.ndarray, qhi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sound enclosures of ∂²Y_k/∂q_j∂q_i over boxes (B, n-1) -> lo, hi of shape (B, n-1, n-1, p, n, n).
+
+    Widened by ``basis.fold`` like Y_k and ∂Y_k/∂q_i: every entry of the exact Y_k is a sum of constants times
+    cos of a sum of q's with coefficients 0 or 1, so each derivative only multiplies a term by 0 or ±1 and swaps
+    cos for ±sin, and the bound on the constants' folding error holds for the derivatives too.
+    """
+    f = basis_functions(basis)
+    if not f.hessian:  # built on first use: only the mean-value form of ∂A_k/∂q needs it
+        J = f.jacobian
+        q = ca.SX.sym("q", f.d)
+        f.hessian.append(Program(ca.Function("Y_basis_qq", [q], [ca.densify(ca.jacobian(ca.vec(J(q)), q))])))
+    B, d = qlo.shape[0], f.d
+    out = _IA.walk(f.hessian[0], [[(qlo[:, i], qhi[:, i]) for i in range(d)]])[0]
+    lo = np.array([np.broadcast_to(o[0], (B,)) for o in out]).reshape(d, d, -1, B)  # column-major: [j][i][row]
+    hi = np.array([np.broadcast_to(o[1], (B,)) for o in out]).reshape(d, d, -1, B)
+    stack = lambda v: np.stack([np.stack([_unstack(v[j, i], f.p, f.n) for i in range(d)], 1)  # noqa: E731
+                                for j in range(d)], 1)
+    return _widen(basis, stack(lo), stack(hi))
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -604,7 +627,8 @@ def enclose(basis, qlo: np.ndarray, qhi: np.ndarray, plo: np.ndarray | None = No
         for k, v in mvf.items():
             upper[k] = np.minimum(upper[k], v)
     if mean_value:
-        for k, v in _product_mean_value(basis, Y, mv[1], mv[2], plo, phi, point, upper, G).items():
+        box = (qlo, qhi, mv[0])
+        for k, v in _product_mean_value(basis, Y, mv[1], mv[2], plo, phi, point, upper, G, box=box).items():
             upper[k] = np.minimum(upper[k], v)
         point = dict(point)
         point["abs_delta_G_abs_M_o"] = umatmul(point["delta_G"], _abs_upper(Mo))
@@ -664,7 +688,108 @@ def _quadratic_step(P, D, rad, U):
     return np.where(np.isnan(out), _INF, out)
 
 
-def _product_mean_value(basis, Y, dY, rad, plo, phi, point, upper, G, iterations: int = 40):
+def _preconditioned_solve(C, Mp, dM, rad, Yp, dYs, A):
+    """Krawczyk for the matrix equation M(q)·A_k = Y_k(q) over Q: enclosures of A_k (B, p, n, n) and of R.
+
+    With C ≈ M(q_m)⁻¹ (floats; rows of zeros where there is none), A_k = C·Y_k + R·A_k with R = I − C·M(q),
+    where C·Y_k(q) ∈ C·Y_k(q_m) + Σ_i (C·∂Y_k/∂q_i)(Q)·[−ρ_i, ρ_i] and R ∈ I − C·M(q_m) − Σ_i (C·∂M/∂q_i)(Q)·[−ρ_i,
+    ρ_i]: C is multiplied into each derivative before widening, which keeps its cancellations. A priori
+    |A| ≤ (I − |R|)⁻¹|C·Y| (all p column blocks at once, when ρ(|R|) < 1 is proved), then A ⊂ C·Y + R·A twice;
+    every step is intersected with the given enclosure ``A`` (Mp, Yp: enclosures at q_m; dM, dYs: lists over i of
+    the derivatives' enclosures over Q).
+    """
+    B, n = C.shape[:2]
+    C = np.where(np.all(np.isfinite(C), axis=(1, 2))[:, None, None], C, 0.0)
+    Cm, Cm4 = (C, C), (C[:, None], C[:, None])
+    CY = imatmul(Cm4, Yp)
+    CM = imatmul(Cm, Mp)
+    R = (_down(np.eye(n) - CM[1]), _up(np.eye(n) - CM[0]))
+    for i in range(len(dYs)):
+        ri = rad[:, i]
+        t = _imul(imatmul(Cm4, dYs[i]), (-ri[:, None, None, None], ri[:, None, None, None]))
+        CY = (_down(CY[0] + t[0]), _up(CY[1] + t[1]))
+        t = _imul(imatmul(Cm, dM[i]), (-ri[:, None, None], ri[:, None, None]))
+        R = (_down(R[0] - t[1]), _up(R[1] - t[0]))
+    R4 = (R[0][:, None], R[1][:, None])
+    p = CY[0].shape[1]
+    cy = np.moveaxis(_abs_upper(CY), 1, 2).reshape(B, n, p * n)
+    bound = np.moveaxis(neumann_upper(_abs_upper(R), cy)[0].reshape(B, n, p, n), 2, 1)
+    RA = imatmul(R4, (-bound, bound))
+    A = (np.fmax(A[0], _down(CY[0] + RA[0])), np.fmin(A[1], _up(CY[1] + RA[1])))
+    for _ in range(2):
+        RA = imatmul(R4, A)
+        A = (np.fmax(A[0], _down(CY[0] + RA[0])), np.fmin(A[1], _up(CY[1] + RA[1])))
+    return A, R
+
+
+def _derivative_bound(basis, qlo, qhi, Yp, dY, rad, A, crude):
+    """Upper bounds of |∂A_k/∂q_i| over Q (A_k = Mo⁻¹Y_k), (B, d, p, n, n), by a preconditioned mean-value form.
+
+    With C ≈ Mo(q_m)⁻¹ (floats) and R(q) = I − C·Mo(q), the derivative solves Mo·∂_iA = B_i := ∂_iY − ∂_iMo·A,
+    so ∂_iA = C·B_i + R·∂_iA at every q, and by the mean-value theorem about q_m (∂_jB_i = ∂_jiY − ∂_jiMo·A −
+    ∂_iMo·∂_jA)
+
+        C·B_i(q) ∈ C·B_i(q_m) + Σ_j (C·∂_jiY − (C·∂_jiMo)·A − (C·∂_iMo)·∂_jA)(Q)·[−ρ_j, ρ_j],
+
+    with C multiplied into every derivative before widening (the interval product G(Q)·B_i(Q) loses the
+    cancellations, by up to cond(Mo)²: 40× on a 2 mrad box of the 3-link family at q = (1, 1)). In absolute
+    values x_i ≥ |∂_iA| this reads x ≤ b + K x with b_i = |C·B_i(q_m)| + Σ_j ρ_j|C·∂_jiY − (C·∂_jiMo)·A| and
+    (Kx)_i = |R|x_i + Σ_j ρ_j|C·∂_iMo|x_j, K ≥ 0. Two ways to use it, both kept:
+
+    * **refinement** of the finite a priori bound ``crude``: x* ≤ b + K x for every x ≥ x*, iterated;
+    * **bootstrap**: a y > 0 with b + K y < y (rounded upwards) gives K y < y, so ρ(K) < 1 (Collatz–Wielandt),
+      which includes ρ(|R|) < 1, so Mo is nonsingular on Q and x* is finite; (I − K)x* ≤ b then gives
+      x* ≤ (I − K)⁻¹b ≤ y, and x* ≤ b + K y.
+    """
+    B, d = rad.shape
+    pi0 = np.asarray(basis.pi_nominal, dtype=float)
+    p0 = np.broadcast_to(pi0, (B, pi0.size))
+    qm = np.clip(0.5 * qlo + 0.5 * qhi, qlo, qhi)
+    dYp = basis_jacobian_intervals(basis, qm, qm)
+    d2Y = basis_hessian_intervals(basis, qlo, qhi)
+    Mop = _combine(p0, p0, Yp)
+    C = _float_inverse(Mop)
+    C = np.where(np.all(np.isfinite(C), axis=(1, 2))[:, None, None], C, 0.0)  # C = 0: R = I, nothing proved
+    Cm, Cm4 = (C, C), (C[:, None], C[:, None])
+    lift = lambda t: (t[0][:, None], t[1][:, None])  # noqa: E731  (B, n, n) -> (B, 1, n, n)
+    dMo = [_combine(p0, p0, (dY[0][:, i], dY[1][:, i])) for i in range(d)]
+    CdMo = [imatmul(Cm, t) for t in dMo]
+    # A over Q by its own Krawczyk step (about q_m), and A at q_m (a point enclosure)
+    A, R = _preconditioned_solve(C, Mop, dMo, rad, Yp, [(dY[0][:, i], dY[1][:, i]) for i in range(d)], A)
+    Gp = inverse_enclosure(Mop)
+    Ap = imatmul((Gp[0][:, None], Gp[1][:, None]), Yp)
+    b = []
+    for i in range(d):
+        dYpi = (dYp[0][:, i], dYp[1][:, i])
+        bi = _abs_upper(_sub(imatmul(Cm4, dYpi), imatmul(lift(imatmul(Cm, _combine(p0, p0, dYpi))), Ap)))
+        for j in range(d):
+            d2 = (d2Y[0][:, j, i], d2Y[1][:, j, i])
+            T = _sub(imatmul(Cm4, d2), imatmul(lift(imatmul(Cm, _combine(p0, p0, d2))), A))
+            bi = _up(bi + _up(_abs_upper(T) * rad[:, j, None, None, None]))
+        b.append(bi)
+    b = np.stack(b, axis=1)  # (B, d, p, n, n)
+    Rbar = _abs_upper(R)[:, None]
+    KdMo = np.stack([_abs_upper(t) for t in CdMo], axis=1)[:, :, None]  # (B, d, 1, n, n)
+
+    def step(x):  # b + K x, rounded upwards (NaN from 0·inf: inf)
+        out = _up(b + umatmul(Rbar[:, :, None], x))
+        for j in range(d):
+            out = _up(out + _up(umatmul(KdMo, x[:, j:j + 1]) * rad[:, j, None, None, None, None]))
+        return np.where(np.isnan(out), _INF, out)
+
+    x = np.where(np.isfinite(crude), crude, _INF)
+    for _ in range(3):
+        x = np.minimum(x, step(x))
+    y = np.zeros_like(b)
+    for _ in range(30):
+        y = step(y)
+    y = _up(_up(y * (1.0 + 1e-6)) + 1e-300)
+    sy = step(y)
+    proved = np.all(np.isfinite(y) & (sy < y), axis=(1, 2, 3, 4))
+    return np.minimum(x, np.where(proved[:, None, None, None, None], sy, _INF))
+
+
+def _product_mean_value(basis, Y, dY, rad, plo, phi, point, upper, G, iterations: int = 40, box=None):
     """Mean-value form in q of F = M⁻¹δM (= −ΔG·Mo) through E = Mo⁻¹δM, which has no cancellation to lose.
 
     F = (I + E)⁻¹E = I − (I + E)⁻¹, so ∂F/∂q_i = (I − F)(∂E/∂q_i)(I − F), and ∂E/∂q_i = Σ_k δπ_k ∂A_k/∂q_i with
@@ -681,6 +806,9 @@ def _product_mean_value(basis, Y, dY, rad, plo, phi, point, upper, G, iterations
       This also proves M nonsingular on Q × Π'. U is the fixed-point iterate of φ from P, widened slightly.
     * **Refinement** of an a priori bound U₀ ≥ F* (the linear forms): F* ≤ φ(U₀), iterated.
 
+    D_i comes from :func:`_derivative_bound` when ``box`` = (q_lo, q_hi, Y(q_m)) is given (intersected with the
+    interval product G(∂Y_k/∂q_i − ∂Mo/∂q_i·A_k) over Q, which loses up to cond(Mo)² on a box).
+
     ΔG = −F·G gives |ΔG| ≤ F*·|G| and, by the mean-value theorem with ∂ΔG = −∂F·G + F·G·dMo·G,
     |ΔG| ≤ |ΔG(q_m, ·)| + Σ_i ρ_i (|∂F_i||G| + F*|G dMo_i G|); then |M⁻¹| ≤ |G| + |ΔG|.
 
@@ -696,14 +824,18 @@ def _product_mean_value(basis, Y, dY, rad, plo, phi, point, upper, G, iterations
     G4 = (G[0][:, None], G[1][:, None])
     A = imatmul(G4, Y)  # A_k = G Y_k over Q, (B, p, n, n)
     w = np.maximum(np.abs(plo), np.abs(phi))
-    D, GdMoG = [], []
+    D, GdMoG, dAs = [], [], []
     for i in range(d):
         dYi = (dY[0][:, i], dY[1][:, i])
         dMo = _combine(p0, p0, dYi)
         dMoA = imatmul((dMo[0][:, None], dMo[1][:, None]), A)
-        dA = imatmul(G4, _sub(dYi, dMoA))
-        D.append(_wsum_upper_b(w, _abs_upper(dA)))
+        dAs.append(_abs_upper(imatmul(G4, _sub(dYi, dMoA))))
+        D.append(_wsum_upper_b(w, dAs[-1]))
         GdMoG.append(_abs_upper(imatmul(imatmul(G, dMo), G)))
+    if box is not None:
+        with np.errstate(all="ignore"):
+            dA = _derivative_bound(basis, *box, dY, rad, A, np.stack(dAs, axis=1))
+        D = [_wsum_upper_b(w, dA[:, i]) for i in range(d)]
     D = np.stack(D, axis=1)  # (B, d, n, n)
     P = point["delta_G_M_o"]
     with np.errstate(all="ignore"):
@@ -766,32 +898,7 @@ def _forms(basis, Y, plo, phi, direct, mv=None, second_order=None, inverse=True,
     Gc4 = (Gc[0][:, None], Gc[1][:, None])
     A = imatmul(Gc4, Y)  # A_k^c = G_c Y_k, (B, p, n, n)
     if d:
-        # Krawczyk for the matrix equation M_c(q) A_k = Y_k(q): with C ≈ M_c(q_m)⁻¹, A_k = C Y_k + (I − C M_c) A_k,
-        # where C Y_k(q) ∈ C Y_k(q_m) + Σ_i (C ∂Y_k/∂q_i)(Q)·[−ρ_i, ρ_i] and I − C M_c(q) ∈ [R] likewise: C is
-        # multiplied into each derivative before widening, which keeps its cancellations.
-        C = _float_inverse(Mc_p)
-        Cm = (C, C)
-        Cm4 = (C[:, None], C[:, None])
-        CY = imatmul(Cm4, Yp)
-        CM = imatmul(Cm, Mc_p)
-        R = (_down(np.eye(n) - CM[1]), _up(np.eye(n) - CM[0]))
-        for i in range(d):
-            ri = rad[:, i]
-            t = _imul(imatmul(Cm4, dYs[i]), (-ri[:, None, None, None], ri[:, None, None, None]))
-            CY = (_down(CY[0] + t[0]), _up(CY[1] + t[1]))
-            t = _imul(imatmul(Cm, dMc[i]), (-ri[:, None, None], ri[:, None, None]))
-            R = (_down(R[0] - t[1]), _up(R[1] - t[0]))
-        R4 = (R[0][:, None], R[1][:, None])
-        # A priori: |A| ≤ |CY| + |R||A| ⇒ |A| ≤ (I − |R|)⁻¹|CY| (all p columns blocks at once), then A ⊂ CY + R·A.
-        Bp, p_ = CY[0].shape[:2]
-        cy = np.moveaxis(_abs_upper(CY), 1, 2).reshape(Bp, n, p_ * n)
-        bound, okR, _ = neumann_upper(_abs_upper(R), cy)
-        bound = np.moveaxis(bound.reshape(Bp, n, p_, n), 2, 1)
-        RA = imatmul(R4, (-bound, bound))
-        A = (np.maximum(A[0], _down(CY[0] + RA[0])), np.minimum(A[1], _up(CY[1] + RA[1])))
-        for _ in range(2):
-            RA = imatmul(R4, A)
-            A = (np.maximum(A[0], _down(CY[0] + RA[0])), np.minimum(A[1], _up(CY[1] + RA[1])))
+        A = _preconditioned_solve(_float_inverse(Mc_p), Mc_p, dMc, rad, Yp, dYs, A)[0]
     absA = _abs_upper(A)
     Ebar = _wsum_upper_b(r, absA)
     S, ok, theta = neumann_upper(Ebar, umatmul(Ebar, Ebar))
