@@ -245,7 +245,14 @@ class BoxEvaluator:
             up = _merge(up, sand, absMo, n)
             if targets is not None and not _failing(up, targets, n, entries):
                 return up, None
-        q_only = pt is not None and targets is not None and not _failing(pt, targets, n, entries)
+        # the entries still failing here decide where to split: only q when the point term proves them with room
+        # to spare (a quarter of what q costs: two halvings of q then suffice); a point term within a hair of the
+        # target is its parameter-box slack, which splitting q never removes (arm3: depth 24 reached in q alone)
+        failing = None if targets is None or up is None else _failing(up, targets, n, entries)
+        q_only = pt is not None and targets is not None and not _failing(pt, targets, n, failing)
+        if q_only and failing:
+            q_only = all(pt[m][i][j] + (up[m][i][j] - pt[m][i][j]) * arb(0.25) <= arb(targets[m][i][j])
+                         for m, i, j in failing)
         tried, proved = self.full_record
         if up is not None and q_only and tried >= 16 and 4 * proved < tried:
             # the direct and mean-value forms below keep failing where the sandwich does (arm3: on every box):

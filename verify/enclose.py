@@ -771,19 +771,26 @@ def _derivative_bound(basis, qlo, qhi, Yp, dY, rad, A, crude):
     Rbar = _abs_upper(R)[:, None]
     KdMo = np.stack([_abs_upper(t) for t in CdMo], axis=1)[:, :, None]  # (B, d, 1, n, n)
 
-    def step(x):  # b + K x, rounded upwards (NaN from 0·inf: inf)
-        out = _up(b + umatmul(Rbar[:, :, None], x))
+    def step(x, rounded=True):  # b + K x, rounded upwards (NaN from 0·inf: inf); unrounded for the candidate
+        mul = umatmul if rounded else np.matmul
+        up = _up if rounded else (lambda v: v)  # noqa: E731
+        out = up(b + mul(Rbar[:, :, None], x))
         for j in range(d):
-            out = _up(out + _up(umatmul(KdMo, x[:, j:j + 1]) * rad[:, j, None, None, None, None]))
+            out = up(out + up(mul(KdMo, x[:, j:j + 1]) * rad[:, j, None, None, None, None]))
         return np.where(np.isnan(out), _INF, out)
 
     x = np.where(np.isfinite(crude), crude, _INF)
-    for _ in range(3):
-        x = np.minimum(x, step(x))
+    x = np.minimum(x, step(x))
+    # the candidate: the fixed-point iteration in plain floats (only the final test is rounded)
     y = np.zeros_like(b)
-    for _ in range(30):
-        y = step(y)
-    y = _up(_up(y * (1.0 + 1e-6)) + 1e-300)
+    with np.errstate(all="ignore"):
+        for _ in range(30):
+            y_next = step(y, rounded=False)
+            done = np.all(y_next <= y * (1 + 1e-9))
+            y = y_next
+            if done:
+                break
+        y = _up(_up(y * (1.0 + 1e-6)) + 1e-300)
     sy = step(y)
     proved = np.all(np.isfinite(y) & (sy < y), axis=(1, 2, 3, 4))
     return np.minimum(x, np.where(proved[:, None, None, None, None], sy, _INF))
