@@ -781,15 +781,12 @@ def _derivative_bound(basis, qlo, qhi, Yp, dY, rad, A, crude):
 
     x = np.where(np.isfinite(crude), crude, _INF)
     x = np.minimum(x, step(x))
-    # the candidate: the fixed-point iteration in plain floats (only the final test is rounded)
+    # the candidate: the fixed-point iteration in plain floats (only the final test is rounded), a fixed number
+    # of times (a box's numbers must not depend on the other boxes of its batch)
     y = np.zeros_like(b)
     with np.errstate(all="ignore"):
         for _ in range(30):
-            y_next = step(y, rounded=False)
-            done = np.all(y_next <= y * (1 + 1e-9))
-            y = y_next
-            if done:
-                break
+            y = step(y, rounded=False)
         y = _up(_up(y * (1.0 + 1e-6)) + 1e-300)
     sy = step(y)
     proved = np.all(np.isfinite(y) & (sy < y), axis=(1, 2, 3, 4))
