@@ -27,9 +27,10 @@ ROOT = Path(__file__).resolve().parents[1]
 ARM2 = "examples/nlink/arm2_vertical.toml"
 ARM3 = "examples/nlink/arm3.toml"
 ARM3_Q = ((0.3, 1.2), (0.3, 1.2))  # the test copy of arm3: narrower q ranges, so that 400 boxes give finite bounds
-# and 1.4× its uncertainty: since the Loewner forms (session 3) the narrow copy is certified at 400 boxes, and
-# this report needs bounds that are finite but too loose to decide (ρ of the attained values 0.72 < τ)
-ARM3_SCALE = 1.4
+# and 1.6× its uncertainty: this report needs bounds that are finite but too loose to decide. The engine has
+# certified the narrow copy at 400 boxes since the Loewner forms (session 3) and 1.4× of it since the derivative
+# bound (session 4); at 1.6× ρ(B̄) = 1.29 against ρ of the attained values 0.84 < τ (2.2× is refuted)
+ARM3_SCALE = 1.6
 SIM_FIGURES = ("path", "error", "torque", "sliding", "gain")
 
 # every test here builds on a real chain certificate (15 to 30 s to compute)
