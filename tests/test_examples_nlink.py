@@ -11,7 +11,7 @@ from verify.spec import load_spec, paper_class_violation
 from verify.urdf import read_chain
 
 HERE = Path(__file__).parent.parent / "examples" / "nlink"
-EXAMPLES = {"arm3.toml": 3, "arm2_vertical.toml": 2, "arm4.toml": 4}
+EXAMPLES = {"arm3.toml": 3, "arm2_vertical.toml": 2, "arm4.toml": 4, "arm4_family.toml": 4}
 
 
 @pytest.mark.parametrize("name,n", EXAMPLES.items())
@@ -41,6 +41,17 @@ def test_vertical_two_link_has_friction_and_disturbance():
 def test_payload_examples():
     assert load_spec(HERE / "arm3.toml").arm.payload.mass == 0.5
     assert load_spec(HERE / "arm4.toml").uncertainty.payload == 0.2
+
+
+def test_arm4_family_is_the_benchmark_family_at_n4():
+    """The refuted 4-link example CI gates on is bench/scale.py's family (its numbers in the README are that)."""
+    import sys
+
+    sys.path.insert(0, str(HERE.parent.parent / "bench"))
+    from scale import family_spec
+
+    spec, family = load_spec(HERE / "arm4_family.toml"), family_spec(4)
+    assert spec.arm == family.arm and spec.uncertainty == family.uncertainty and spec.controller == family.controller
 
 
 def test_urdf_example_imports_to_the_links_of_arm3():
