@@ -95,3 +95,47 @@ def test_derivative_bound_holds_at_sampled_points_and_is_tight_on_small_boxes(na
         if w[b, 0] <= 0.002:  # 2 mrad: the bound is the derivative's size, not cond(Mo)² times it
             excess = bound[b] - 1.5 * v
             assert np.all(excess <= 0.02 * v.max()), np.max(excess) / v.max()
+
+
+def test_checker_derivative_bound_holds_at_sampled_points_and_matches_the_producer():
+    """The checker's own arb version (verify.checkchain, with verify.armball's second derivatives) bounds the same
+    derivative: it holds at sampled points and is within 10 % of the producer's on the same box (and never more
+    than 1 % tighter: a checker far tighter than the producer would point at a bug in one of them)."""
+    from flint import arb, ctx
+
+    from verify import checkchain
+    from verify.armball import ChainArm
+    from verify.chain import parameter_names
+
+    spec = load_spec(EXAMPLES / "arm3.toml")
+    basis = inertia_basis(spec.arm, spec.uncertainty)
+    arm = spec.arm
+    exact = ChainArm(arm.lengths, [k.r for k in arm.links], arm.masses, [k.inertia for k in arm.links],
+                     arm.payload.mass)
+    kept = [parameter_names(arm.n).index(nm) for nm in basis.names]
+    ev = checkchain.BoxEvaluator(exact, kept)
+    rng = np.random.default_rng(2)
+    old = ctx.prec
+    ctx.prec = checkchain.PRECISION_BITS
+    try:
+        for c in rng.uniform(-np.pi, np.pi, (3, 2)):
+            lo, hi = c - 0.005, c + 0.005
+            Q = [checkchain._ball(a, b) for a, b in zip(lo, hi)]
+            qc = [b.mid() for b in Q]
+            Yc, dYc = ev._basis(qc, derivatives=True)
+            Y, dY = ev._basis(Q, derivatives=True)
+            dMo = [checkchain._sum(ev.pi0, dY[v], 3) for v in range(2)]
+            G = checkchain._inv_mv(checkchain._sum(ev.pi0, Yc, 3), list(zip(dMo, [b - m for b, m in zip(Q, qc)])))
+            x = checkchain._derivative_bound(Yc, dYc, ev._second(Q), G, Y, dMo, [b - m for b, m in zip(Q, qc)],
+                                             ev.pi0, 3)
+            assert x is not None
+            mine = np.array([[[[float(x[v][k][i, j]) for j in range(3)] for i in range(3)] for k in range(len(Y))]
+                             for v in range(2)])
+            v = np.abs(_dA_at(basis, rng.uniform(lo, hi, (40, 2)))).max(axis=0)
+            assert np.all(v <= mine * (1 + 1e-9) + 1e-12)
+            producer = _bound(basis, lo[None], hi[None])[0]
+            # the checker takes A over Q as G(Q)·Y(Q), the producer by a Krawczyk step: up to 4 % looser here
+            assert np.all(mine <= producer * 1.1 + 1e-9) and np.all(producer <= mine * 1.01 + 1e-9)
+            assert isinstance(x[0][0][0, 0], arb)
+    finally:
+        ctx.prec = old
