@@ -45,6 +45,9 @@ E = Mo⁻¹δM = Σ_k δπ_k A_k, A_k = G·Y_k, and Ē ≥ |E| entrywise over Q 
    (the smaller of δ²(G_c)_ii, δ²(WᵀG_c W)_jj and the triangle sums over k). Without the E² term: the same with
    one δ'M on each side, 1/(1 − δ)·√(α_i β_j). Over a box Q every factor is an enclosure over Q, and G_c·Mo is
    taken as I − Σ_k c_k A_k^c (exactly I when centred), not as the product of two enclosures.
+7. **Over a box Q of q** the mean-value form in q that decides (:func:`_product_mean_value`) needs sup|∂A_k/∂q_i|
+   over Q; :func:`_derivative_bound` bounds it through the basis' second derivatives about the box centre, with a
+   float Mo(q_m)⁻¹ multiplied in before widening (the interval product Mo(Q)⁻¹·(…)(Q) loses up to cond(Mo)²).
 
 **The model.** The exact chain (its lengths as the floats of the spec, real arithmetic): the graph of ``Y_k``
 holds constants CasADi folded in floating point, and its enclosures are widened by ``basis.fold``, a bound on
