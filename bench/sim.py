@@ -8,20 +8,27 @@
    same CasADi model (the loop's right-hand side and its exact Jacobian called from solve_ivp): the issue's "same
    model", which separates the integrator from the model evaluation. n = 2 is the paper's arm on
    its circle; n ≥ 3 a vertical rod chain with payload, friction and a sine disturbance on a minimum-jerk joint move.
+   Each CasADi figure three ways (:mod:`sim.compiled`): the virtual machine (``compile=False``), compiled with a
+   warm cache (the per-run cost once the loop is built), and cold: building the loop with an empty cache (the
+   compilation) plus its first run, against one scipy run. The cache is a fresh temporary folder
+   (``SMC_VERIFY_CACHE``), so cold is cold.
 2. Batch mode: ``simulate_batch`` on random points of the box (CasADi ``map`` with threads) for n = 2..6, runs/s,
-   against the same points one by one with full outputs.
+   against the same points one by one with full outputs (the virtual machine and compiled).
 
 The proposed law's gains come from ``tests/sim_fixture.chain_gains_certificate`` (sampled stand-in bounds: a timing
 benchmark needs the law's cost, not a certificate). Each time of part 1 is the least CPU time of this process over
-``--reps`` calls (scipy: ``--reps // 3``), the CasADi states and whole run taking turns (:func:`best`): on a shared
-machine other jobs only add time. Part 2 is wall time (threads). The machine load is printed (``os.getloadavg``).
+``--reps`` calls (scipy: ``--reps // 3``), the calls compared taking turns (:func:`best`): on a shared machine other
+jobs only add time. The cold build is one call: CPU time of this process and of the compiler it starts
+(:func:`cpu`), and wall time. Part 2 is wall time (threads). The machine load is printed (``os.getloadavg``).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -75,8 +82,8 @@ disturbance_amplitude = {[0.1] * n}
 """)
 
 
-def setup(n: int):
-    """(spec, loop, point, numpy reference, x0) of the benchmark run for n joints."""
+def setup(n: int, compile: bool = False):
+    """(spec, loop, point, numpy reference, gains, build seconds (wall, cpu)) of the benchmark run for n joints."""
     if n == 2:
         spec = default_spec()
         ref = reference(spec.trajectory[0], spec.arm)
@@ -91,9 +98,10 @@ def setup(n: int):
         ref, ref_fn = reference(traj, spec.arm), quintic(start, end, 2.0)
     model = ChainModel(spec.arm)
     gains = gain_law(spec, chain_gains_certificate(spec))
-    t0 = time.perf_counter()
-    loop = ClosedLoop(spec, model, ref, control_law("proposed", spec, model, ref, gains))
-    build = time.perf_counter() - t0
+    law = control_law("proposed", spec, model, ref, gains)
+    t0, c0 = time.perf_counter(), cpu()
+    loop = ClosedLoop(spec, model, ref, law, compile=compile)
+    build = time.perf_counter() - t0, cpu() - c0
     point = points(spec)[1 if n == 2 else 2]  # +27 % (paper) / every parameter high
     return spec, loop, point, ref_fn, gains, build
 
@@ -107,6 +115,12 @@ def scipy_same_model(loop: ClosedLoop, p: np.ndarray, rtol: float, atol: float):
     J = lambda t, x: np.asarray(jac(t, x, p))  # noqa: E731
     return solve_ivp(f, (0.0, float(loop.tgrid[-1])), loop.x0, method="BDF", t_eval=loop.tgrid, rtol=rtol,
                      atol=atol, jac=J)
+
+
+def cpu() -> float:
+    """CPU time (s) of this process and of its finished children (the C compiler the JIT starts)."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def best(funs, reps: int) -> list[float]:
@@ -126,50 +140,71 @@ def best(funs, reps: int) -> list[float]:
 
 
 def one_run(n: int, reps: int) -> None:
-    spec, loop, point, ref_fn, gains, build = setup(n)
+    spec, vm, point, ref_fn, gains, build_vm = setup(n, compile=False)
+    _, cold, _, _, _, build_cold = setup(n, compile=True)  # an empty cache: compiles
+    if not cold.compiled:
+        print(f"n = {n}: not compiled ({cold.builds['integrator'].detail}); virtual machine only")
+    t0 = time.process_time()
+    cold.simulate(point)
+    first_cold = time.process_time() - t0
+    _, loop, _, _, _, build_warm = setup(n, compile=True)  # the same loop again: from the cache
+    assert all(b.how == "cache" for b in loop.builds.values()) or not cold.compiled, loop.builds
+    t0 = time.process_time()
+    res = loop.simulate(point)
+    first_warm = time.process_time() - t0
+    ref = vm.simulate(point)
+    same_bits = all(np.array_equal(res.arrays[k], ref.arrays[k]) for k in ref.arrays) and res.INE == ref.INE
     p = loop.parameters(point)
-    res = loop.simulate(point)  # warm-up
     # states only: the integrator's public call (its DM results converted to NumPy)
-    t_whole, t_states = best([lambda: loop.simulate(point), lambda: loop.integrator(x0=loop.x0, p=p)], reps)
+    t_whole_vm, t_states_vm, t_whole, t_states = best([
+        lambda: vm.simulate(point), lambda: vm.integrator(x0=vm.x0, p=p),
+        lambda: loop.simulate(point), lambda: loop.integrator(x0=loop.x0, p=p)], reps)
     sim = spec.simulation
     peer = PinocchioLoop(spec, point, "proposed", ref_fn, gains)
     sol = peer.solve(loop.x0, loop.tgrid, sim.rtol, sim.atol)
     t_scipy, = best([lambda: peer.solve(loop.x0, loop.tgrid, sim.rtol, sim.atol)], max(1, reps // 3))
     diff = np.abs(np.hstack([res.arrays["q"], res.arrays["qdot"]]) - sol.y.T).max()
-    same = scipy_same_model(loop, p, sim.rtol, sim.atol)
-    t_same, = best([lambda: scipy_same_model(loop, p, sim.rtol, sim.atol)], max(1, reps // 3))
+    same = scipy_same_model(vm, p, sim.rtol, sim.atol)
+    t_same, = best([lambda: scipy_same_model(vm, p, sim.rtol, sim.atol)], max(1, reps // 3))
     diff_same = np.abs(np.hstack([res.arrays["q"], res.arrays["qdot"]]) - same.y.T).max()
+    t_cold = build_cold[1] + first_cold
     print(f"n = {n}: {loop.name} at {point.name}, {loop.tgrid.size} outputs, rtol = {sim.rtol:g}, atol = {sim.atol:g}; "
-          f"build {build:.2f} s")
-    print(f"  CasADi CVODES states {t_states * 1e3:7.1f} ms ({res.stats.get('nsteps')} steps); whole run "
-          f"{t_whole * 1e3:7.1f} ms (outputs {(t_whole - t_states) * 1e3:.1f} ms); scipy BDF + Pinocchio states "
-          f"{t_scipy * 1e3:8.1f} ms ({sol.nfev} RHS calls, {sol.njev} Jacobians)")
-    print(f"  ratio scipy/CasADi: states {t_scipy / t_states:.1f}x, whole run {t_scipy / t_whole:.1f}x "
-          f"(target >= 30x); max |state difference| = {diff:.2e}")
-    print(f"  scipy BDF on the same CasADi model {t_same * 1e3:8.1f} ms ({same.nfev} RHS calls, {same.njev} "
-          f"Jacobians): ratio states {t_same / t_states:.1f}x, whole run {t_same / t_whole:.1f}x; max |state "
-          f"difference| = {diff_same:.2e}", flush=True)
+          f"build: virtual machine {build_vm[0]:.2f} s, compiling {build_cold[1]:.2f} s CPU ({build_cold[0]:.2f} s "
+          f"wall), from the cache {build_warm[1]:.2f} s CPU; compiled run equals the virtual machine's to the last "
+          f"bit: {same_bits}")
+    print(f"  CasADi CVODES states: virtual machine {t_states_vm * 1e3:.1f} ms, compiled {t_states * 1e3:.1f} ms "
+          f"({res.stats.get('nsteps')} steps); whole run: virtual machine {t_whole_vm * 1e3:.1f} ms, compiled "
+          f"{t_whole * 1e3:.1f} ms; first run after compiling {first_cold * 1e3:.1f} ms")
+    print(f"  scipy BDF + Pinocchio states {t_scipy * 1e3:.1f} ms ({sol.nfev} RHS calls, {sol.njev} Jacobians): "
+          f"whole-run ratio virtual machine {t_scipy / t_whole_vm:.1f}x, compiled {t_scipy / t_whole:.1f}x; "
+          f"max |state difference| = {diff:.2e}")
+    print(f"  scipy BDF on the same CasADi model {t_same * 1e3:.1f} ms ({same.nfev} RHS calls, {same.njev} "
+          f"Jacobians; max |state difference| = {diff_same:.2e}): whole-run ratio virtual machine "
+          f"{t_same / t_whole_vm:.1f}x, compiled warm {t_same / t_whole:.1f}x (target >= 30x), cold (compile + "
+          f"first run) {t_same / t_cold:.2f}x, first run of a process with a warm cache (load + run) "
+          f"{t_same / (build_warm[1] + first_warm):.1f}x", flush=True)
 
 
 def batch(n: int, samples: int, threads: int) -> None:
-    spec, loop, point, _, _, _ = setup(n)
-    rng = np.random.default_rng(0)
-    c = np.array([*spec.uncertainty.mass, *spec.uncertainty.inertia, spec.uncertainty.payload,
-                  *spec.uncertainty.friction])
-    pts = [point_at(spec, f"s{k}", o) for k, o in enumerate(rng.uniform(-1, 1, (samples, c.size)) * c)]
-    loop.simulate_batch(pts[:2], threads=threads)  # warm-up
-    t0 = time.perf_counter()
-    out = loop.simulate_batch(pts, threads=threads)
-    t_batch = time.perf_counter() - t0
-    k = min(samples, 8)
-    t0 = time.perf_counter()
-    serial = [loop.simulate(pt).INE for pt in pts[:k]]
-    t_serial = time.perf_counter() - t0
-    agree = np.abs(np.array(serial) - out["INE"][:k]).max()
-    print(f"batch n = {n}: {samples} runs in {t_batch:.2f} s = {samples / t_batch:.1f} runs/s ({threads} threads, "
-          f"final values only); one by one with full outputs {k / t_serial:.1f} runs/s; INE agree to {agree:.1e} "
-          f"(absolute; INE ≈ {np.mean(serial):.2e})",
-          flush=True)
+    for compile in (False, True):
+        rng = np.random.default_rng(0)  # the same points both ways
+        spec, loop, point, _, _, _ = setup(n, compile)
+        c = np.array([*spec.uncertainty.mass, *spec.uncertainty.inertia, spec.uncertainty.payload,
+                      *spec.uncertainty.friction])
+        pts = [point_at(spec, f"s{k}", o) for k, o in enumerate(rng.uniform(-1, 1, (samples, c.size)) * c)]
+        loop.simulate_batch(pts[:2], threads=threads)  # warm-up (and, compiled, the final-value integrator)
+        t0 = time.perf_counter()
+        out = loop.simulate_batch(pts, threads=threads)
+        t_batch = time.perf_counter() - t0
+        k = min(samples, 8)
+        t0 = time.perf_counter()
+        serial = [loop.simulate(pt).INE for pt in pts[:k]]
+        t_serial = time.perf_counter() - t0
+        agree = np.abs(np.array(serial) - out["INE"][:k]).max()
+        print(f"batch n = {n} ({'compiled' if loop.compiled else 'virtual machine'}): {samples} runs in "
+              f"{t_batch:.2f} s = {samples / t_batch:.1f} runs/s ({threads} threads, final values only); one by one "
+              f"with full outputs {k / t_serial:.1f} runs/s; INE agree to {agree:.1e} (absolute; INE ≈ "
+              f"{np.mean(serial):.2e})", flush=True)
 
 
 def main() -> int:
@@ -178,13 +213,17 @@ def main() -> int:
     ap.add_argument("--samples", type=int, default=32)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--n", type=int, nargs="*", default=[2, 3, 4, 6])
+    ap.add_argument("--batch-n", type=int, nargs="*", default=[2, 3, 4, 5, 6])
     args = ap.parse_args()
+    # a fresh cache: the cold figures compile, the warm ones load what this run compiled
+    os.environ["SMC_VERIFY_CACHE"] = tempfile.mkdtemp(prefix="bench-sim-cache-")
     print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} ({os.cpu_count()} CPUs)")
     for n in args.n:
         one_run(n, args.reps)
-    for n in range(2, 7):
+    for n in args.batch_n:
         batch(n, args.samples, args.threads)
     print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    shutil.rmtree(os.environ["SMC_VERIFY_CACHE"], ignore_errors=True)
     return 0
 
 

@@ -33,6 +33,7 @@ import numpy as np
 
 from verify.spec import Spec
 
+from . import compiled
 from .cases import Point, point_from_masses
 from .controllers import ControlLaw, chain_model, sliding_variable, smoothed_friction
 from .disturbance import Disturbance, noise_interpolant, noise_samples
@@ -108,13 +109,18 @@ class ClosedLoop:
     max_num_steps : CVODES step budget for the whole horizon.
     horizon : end time of the run (default: the reference's tf); a shorter horizon is for quick checks.
     solver : how q̈ is solved from M q̈ = rhs (:func:`solve_spd`).
+    compile : compile the integrator's functions and the grid outputs to C (:mod:`sim.compiled`: cached on disk,
+        the virtual machine's values to the last bit; when a C compiler is found); default: when
+        ``spec.simulation.compile`` is "always" (a loop's few runs cost less than compiling or loading it).
+        ``builds`` says how each was obtained.
 
     A run writes into the loop's own buffers (the integrator's states, the grid pass's work rows) and returns
     copies: one run at a time per loop.
     """
 
     def __init__(self, spec: Spec, model: Any, ref: Reference, law: ControlLaw, *,
-                 max_num_steps: int = 500000, horizon: float | None = None, solver: str = "ldl"):
+                 max_num_steps: int = 500000, horizon: float | None = None, solver: str = "ldl",
+                 compile: bool | None = None):
         model = chain_model(spec, model)
         self.spec, self.model, self.ref, self.law = spec, model, ref, law
         self.name = f"{law.name}-{ref.trajectory.name}"
@@ -153,7 +159,10 @@ class ClosedLoop:
         self._opts = {"abstol": sim.atol, "reltol": sim.rtol, "max_num_steps": max_num_steps,
                       "quad_err_con": True, "disable_internal_warnings": True}
         self._fname = "cl_" + re.sub(r"[^A-Za-z0-9]+", "_", self.name).strip("_")
-        self.integrator = ca.integrator(self._fname, "cvodes", dae, 0.0, self.tgrid, self._opts)
+        self._compile = spec.simulation.compile == "always" if compile is None else bool(compile)
+        self.builds: dict[str, compiled.Compiled] = {}
+        self.builds["integrator"] = compiled.integrator(self._fname, dae, self.tgrid, self._opts, self._compile)
+        self.integrator = self.builds["integrator"].function
         # a run's integrator reads x0, p and writes the states and quadratures on the grid in place
         self._x0_in, self._p_in = np.zeros(2 * n), np.zeros(p.numel())
         self._X, self._Q = np.zeros((self.tgrid.size, 2 * n)), np.zeros((self.tgrid.size, 3))
@@ -179,13 +188,47 @@ class ClosedLoop:
         dt = self.disturbance.expression(t, pd)
         grid = ca.Function("grid", [x, t, rs, rds, rdds, ns, th, pd],
                            [ca.densify(ca.cse(ca.vertcat(self.outputs(x, th, rs, rds, rdds, dt, ns), dt)))])
-        self._grid = Vectorized(grid, self.tgrid.size, fixed=[6, 7])
+        self._grid = self._grid_pass(grid)
         self._reference = ref.evaluate(self.tgrid)
         # the grid inputs that are the same in every run, as rows (CasADi's column-major (rows, N))
         self._grid_rows = [self.tgrid[None, :], *(np.ascontiguousarray(self._reference[k].T)
                                                   for k in ("r", "rdot", "rddot"))]
         self.rhs = ca.Function("rhs", [t, x, p], [dae["ode"]], ["t", "x", "p"], ["xdot"])
         self.x0 = np.concatenate([np.asarray(ref.q0, dtype=float).reshape(n), np.zeros(n)])  # at rest at r(0)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the integrator runs compiled code (:mod:`sim.compiled`)."""
+        return self.builds["integrator"].how != "vm"
+
+    def _grid_pass(self, grid: ca.Function):
+        """``grid`` at every point of the output grid in one call, ``(inputs, outputs)`` as for
+        :class:`~sim.vectorized.Vectorized`: compiled as one C loop over the grid when the loop compiles (the
+        parameters θ and the disturbance's are the same at every point), else vectorised in NumPy."""
+        N = self.tgrid.size
+        if self._compile:
+            mapped = grid.map(N, [False] * 6 + [True] * 2, [False])
+            args = mapped.mx_in()
+            vm = ca.Function(f"{self._fname}_grid", args, mapped.call(args))
+            self.builds["grid"] = built = compiled.compiled(
+                vm, lambda jit: ca.Function(f"{self._fname}_grid", args, mapped.call(args), jit))
+            if built.how != "vm":
+                fun = built.function
+                # CasADi is column-major: the (rows, N) matrix of an input is the C-ordered (N, rows) array, the
+                # transpose of the (rows, N) layout Vectorized takes, so inputs and output are copied across
+                ins = [np.zeros(fun.nnz_in(k) if k >= 6 else (N, fun.size_in(k)[0])) for k in range(fun.n_in())]
+                out = np.zeros((N, fun.size_out(0)[0]))
+                buffer, run = bind(fun, dict(zip(fun.name_in(), ins, strict=True)), {fun.name_out(0): out})
+
+                def evaluate(inputs, outputs):
+                    for buf, a in zip(ins, inputs, strict=True):
+                        np.copyto(buf, a if buf.ndim == 1 else np.asarray(a).reshape(-1, N).T)
+                    run()
+                    np.copyto(outputs[0], out.T)
+                evaluate.fun, evaluate.buffer = grid, buffer  # the buffer must outlive the evaluations
+                return evaluate
+        self.builds["grid"] = compiled.Compiled(grid, "vm", "vectorised in NumPy (sim.vectorized)")
+        return Vectorized(grid, N, fixed=[6, 7])
 
     def point(self, where) -> Point:
         """A :class:`~sim.cases.Point` as is, or masses (n,) with every other parameter nominal."""
@@ -290,7 +333,8 @@ class ClosedLoop:
                 raise SimError(f"simulate_batch: masses must have shape (m, {self.n}), got {masses.shape}")
             pts = [point_from_masses(self.spec, m) for m in masses]
         m = len(pts)
-        final = ca.integrator(self._fname + "_final", "cvodes", self._dae, 0.0, [self.horizon], self._opts)
+        final = compiled.integrator(self._fname + "_final", self._dae, [self.horizon], self._opts,
+                                    self._compile).function
         batch = final.map(m, "thread", max(1, int(threads)))
         P = np.stack([self.parameters(pt) for pt in pts], 1)
         try:

@@ -49,6 +49,7 @@ __all__ = [
     "GAIN_FORMULATIONS",
     "CONTROLLERS",
     "DISTURBANCES",
+    "COMPILE_MODES",
 ]
 
 FORMULATIONS = ("paper", "separated", "product")
@@ -57,6 +58,7 @@ GAIN_FORMULATIONS = (*FORMULATIONS, "table1")
 CONTROLLERS = ("proposed", "componentwise", "vector")
 MIN_LINKS, MAX_LINKS = 2, 6  # the n-link description: 2 to 6 joints
 DISTURBANCES = ("none", "constant", "step", "sine", "random")
+COMPILE_MODES = ("auto", "always", "never")  # simulation.compile
 
 
 class SpecError(ValueError):
@@ -429,6 +431,13 @@ class Simulation:
     initial_offset: tuple[float, ...] = _doc(
         "Campaigns draw q(0) = q_ref(0) + o with |o_i| ≤ initial_offset_i in rad, one per joint, default 0 (the "
         "sweep uses o = 0).", Range(0.0, math.pi, "rad", text="[0, π]"), default=(),
+    )
+    compile: str = _doc(
+        "Compile the closed loop's functions to C with the system compiler (gcc, when found), kept in a cache on "
+        "disk ($SMC_VERIFY_CACHE, else ~/.cache/smc-verify) for the next run: auto (only where it pays: campaigns "
+        "of at least 200 runs; the few runs per loop of python -m sim cost less than compiling), always (every "
+        "loop) or never (CasADi's virtual machine only). The values are the same either way (sim.compiled); the "
+        "spec's hash does not depend on it.", default="auto",
     )
 
 
@@ -849,6 +858,8 @@ def _validate(spec: Spec) -> None:
     # campaign settings: each number's own range is checked where it is read; here the name and what involves two
     _check(sim.disturbance in DISTURBANCES, "simulation.disturbance", sim.disturbance,
            f"must be one of {', '.join(DISTURBANCES)}")
+    _check(sim.compile in COMPILE_MODES, "simulation.compile", sim.compile,
+           f"must be one of {', '.join(COMPILE_MODES)}")
     _check(0 < sim.chattering_cutoff < 0.5 / sim.dt, "simulation.chattering_cutoff", sim.chattering_cutoff,
            f"must be in (0, 1/(2 dt) = {0.5 / sim.dt:g}) Hz")
 
@@ -952,7 +963,7 @@ def spec_to_dict(spec: Spec) -> dict[str, Any]:
     return conv(spec)
 
 
-_LATER = ("cases", "coulomb_smoothing", "vertices")  # Simulation fields added after designs were hashed
+_LATER = ("cases", "coulomb_smoothing", "vertices", "compile")  # Simulation fields added after designs were hashed
 
 
 def _compact(obj: Arm | Uncertainty, conv: Any) -> dict[str, Any]:
@@ -1021,5 +1032,7 @@ def require_paper_class(spec: Spec) -> Spec:
 
 def spec_sha256(spec: Spec) -> str:
     """Hash of the canonical JSON of the validated spec: equal designs hash equal whatever their layout."""
-    text = json.dumps(spec_to_dict(spec), sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+    data = spec_to_dict(spec)
+    data["simulation"].pop("compile", None)  # how runs are evaluated, not the design (the values are the same)
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
     return hashlib.sha256(text.encode()).hexdigest()

@@ -155,7 +155,10 @@ def run_campaign(c: Campaign, engine, on_rows: Callable[[list[dict], int], None]
     ident = identity(c)
     store.check_identity(ident)
     store.start(ident)
-    ctx = context(spec_to_dict(c.spec), c.certificate, c.controller, c.trajectory, compile=c.runs >= COMPILE_FROM)
+    # simulation.compile: "auto" compiles a campaign large enough to pay for it, "always" / "never" as said
+    mode = c.spec.simulation.compile
+    ctx = context(spec_to_dict(c.spec), c.certificate, c.controller, c.trajectory,
+                  compile=mode == "always" or (mode == "auto" and c.runs >= COMPILE_FROM))
     stored = store.load()
     state = {"reused": 0, "new": 0}
     start = time.perf_counter()

@@ -9,9 +9,10 @@ NumPy -> CasADi -> NumPy conversions and ~25 % in evaluating the 12 output rows 
 :class:`FastLoop` runs the same integrator problem — the loop's DAE (``loop._dae``), the same options and the
 same output grid, so every metric is the one :func:`sim.metrics.run_metrics` reads off the grid — with
 
-* the DAE's functions compiled to C by CasADi's JIT (``jit`` with the ``shell`` compiler, i.e. the system C
-  compiler at ``-O2``, no fast-math: IEEE arithmetic as in the virtual machine) when a compiler is available;
-* only the output rows s, ṡ, u evaluated on the grid, by one compiled function that loops over the grid;
+* the DAE's functions compiled to C (:mod:`sim.compiled`: the system C compiler, no fast-math, cached on disk;
+  the loop's own integrator when the loop is compiled) when a compiler is available;
+* only the output rows s, ṡ, u evaluated on the grid, by one compiled function that loops over the grid (cached
+  the same way);
 * inputs and outputs exchanged through CasADi function buffers that read and write NumPy arrays in place.
 
 It returns a :class:`sim.closedloop.RunResult` whose ``arrays`` hold only t, q, q̇, s, ṡ and u (what
@@ -21,48 +22,20 @@ It returns a :class:`sim.closedloop.RunResult` whose ``arrays`` hold only t, q, 
 
 from __future__ import annotations
 
-import contextlib
 import math
-import os
-import shutil
-import tempfile
 
 import casadi as ca
 import numpy as np
 
+from .. import compiled
 from ..closedloop import _STATS, ClosedLoop, RunResult, bind
+from ..compiled import jit_options
 from ..errors import SimError
 
 __all__ = ["FastLoop", "jit_options"]
 
 ROWS = ("s", "sdot", "u")
 """Output rows a campaign row needs besides the state (see the module docstring)."""
-
-
-def jit_options() -> dict | None:
-    """CasADi options that compile a function with the system C compiler, or None when there is none."""
-    if shutil.which("gcc") is None or not ca.Importer.has_plugin("shell"):
-        return None
-    # the files are removed with the folder they are built in (_build_folder); CasADi's own clean-up looks for
-    # the sources in the wrong place
-    return {"jit": True, "compiler": "shell", "jit_cleanup": False, "jit_temp_suffix": True,
-            "jit_options": {"compiler": "gcc", "flags": ["-O2"], "verbose": False, "cleanup": False}}
-
-
-@contextlib.contextmanager
-def _build_folder():
-    """Work in a fresh temporary folder while CasADi compiles, and remove it afterwards.
-
-    The JIT writes its C sources into the working directory (the integrator's derived functions ignore the
-    compiler's ``directory`` option); a worker process is single-threaded while it builds, so changing its working
-    directory for that moment is safe. A loaded shared library stays valid after its file is removed."""
-    here = os.getcwd()
-    with tempfile.TemporaryDirectory(prefix="campaign-jit-") as folder:
-        os.chdir(folder)
-        try:
-            yield folder
-        finally:
-            os.chdir(here)
 
 
 class FastLoop:
@@ -76,19 +49,17 @@ class FastLoop:
 
     def __init__(self, loop: ClosedLoop, compile: bool | None = None):
         self.loop = loop
-        jit = jit_options() if compile is not False else None
-        if compile and jit is None:
+        if compile and jit_options() is None:
             raise SimError("FastLoop(compile=True): no C compiler (gcc) for CasADi's JIT")
-        self.compiled = jit is not None
-        jit = jit or {}
         self.nq = loop.x0.size // 2
-        with _build_folder() if jit else contextlib.nullcontext():
-            self._build(loop, jit)
+        self._build(loop, compile is not False)
 
-    def _build(self, loop: ClosedLoop, jit: dict) -> None:
+    def _build(self, loop: ClosedLoop, compile: bool) -> None:
         n, nx = loop.tgrid.size, loop.x0.size
-        self.integrator = ca.integrator(loop._fname + "_campaign", "cvodes", loop._dae, 0.0, loop.tgrid,
-                                        {**loop._opts, **jit})
+        # the same integrator problem as the loop's (name, DAE, grid, options): one cache entry for both
+        self.builds = {"integrator": loop.builds["integrator"] if loop.compiled == compile else
+                       compiled.integrator(loop._fname, loop._dae, loop.tgrid, loop._opts, compile)}
+        self.integrator = self.builds["integrator"].function
         # the output rows of ROWS, cut from the loop's stacked output (its names and their row counts)
         # every named output has one row per joint but the end effector, which takes the remaining rows
         total = loop.outputs.size_out(0)[0]
@@ -103,7 +74,12 @@ class FastLoop:
         # the map over the grid is compiled as a whole: a C loop, not one generic call per grid point (÷ 2.5)
         mapped = rows.map(n)
         grid_args = mapped.mx_in()
-        self._rows = ca.Function("campaign_rows_on_grid", grid_args, mapped.call(grid_args), jit)
+        vm = ca.Function("campaign_rows_on_grid", grid_args, mapped.call(grid_args))
+        self.builds["rows"] = compiled.compiled(vm, lambda jit: ca.Function(
+            "campaign_rows_on_grid", grid_args, mapped.call(grid_args), jit)) if compile else \
+            compiled.Compiled(vm, "vm", "not asked to compile")
+        self._rows = self.builds["rows"].function
+        self.compiled = all(b.how != "vm" for b in self.builds.values())
         self._sizes = [sizes[k] for k in ROWS]
         refs = loop._reference
         # CasADi is column-major: a (rows, n) matrix is the C-ordered (n, rows) array

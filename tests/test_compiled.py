@@ -1,0 +1,217 @@
+"""The on-disk cache of compiled CasADi functions (sim/compiled.py) and the loop's simulation.compile switch."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from sim import compiled
+from sim.campaign.runs import build_loop, context
+from sim.closedloop import ClosedLoop
+from tests.test_campaign import SHORT
+from verify.spec import SpecError, parse_spec, spec_sha256, spec_to_dict
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """An empty cache of this test's own."""
+    monkeypatch.setenv("SMC_VERIFY_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache" / "compiled"
+
+
+@pytest.fixture(scope="module")
+def short():
+    """The short random-disturbance loop of the campaign tests (two joints, 0.5 s), in the virtual machine."""
+    spec = parse_spec(SHORT)
+    return spec, build_loop(context(spec_to_dict(spec), None, "componentwise", "circle", compile=False))[1]
+
+
+def _small():
+    """A small SX function (virtual machine) and how to build it with options: cheap to compile."""
+    x, p = ca.SX.sym("x", 3), ca.SX.sym("p", 2)
+    out = [ca.vertcat(ca.sin(x[0]) * p[0] + ca.tanh(1000 * x[1]), ca.sqrt(x[2] * p[1]) - x[0] * x[1] / p[0])]
+    return ca.Function("small", [x, p], out), lambda jit: ca.Function("small", [x, p], out, jit)
+
+
+def _vm_and_compiled(fun_and_build):
+    vm, build = fun_and_build
+    return vm, compiled.compiled(vm, build)
+
+
+def _same_run(a, b):
+    """Two runs equal to the last bit: every array, the quadratures and the solver's path (its counts of steps,
+    right-hand sides, ...; CasADi's n_call_jacF counts over the integrator's life)."""
+    assert a.arrays.keys() == b.arrays.keys()
+    for k in a.arrays:
+        assert np.array_equal(a.arrays[k], b.arrays[k]), k
+    assert (a.INE, a.INU, a.INU_L2) == (b.INE, b.INU, b.INU_L2)
+    path = {k: v for k, v in a.stats.items() if k != "n_call_jacF"}
+    assert path == {k: v for k, v in b.stats.items() if k != "n_call_jacF"} and path["nsteps"] > 0
+
+
+def test_a_compiler_is_there():
+    """The rest of this file compiles: the machine (and CI) has gcc and CasADi's shell compiler."""
+    assert compiled.jit_options() is not None and compiled.jit_options()["jit_options"]["flags"] == list(compiled.FLAGS)
+
+
+def test_the_key_is_the_same_in_another_process_and_changes_with_the_problem(short):
+    """Function.serialize() is deterministic: a fresh process computes the same key for the same loop; another
+    tolerance or another horizon is another key."""
+    spec, loop = short
+    vm = ca.integrator(loop._fname, "cvodes", loop._dae, 0.0, loop.tgrid, loop._opts)
+    key = compiled.cache_key(vm)
+    code = ("import casadi as ca\nfrom sim import compiled\nfrom sim.campaign.runs import build_loop, context\n"
+            "from tests.test_campaign import SHORT\nfrom verify.spec import parse_spec, spec_to_dict\n"
+            "loop = build_loop(context(spec_to_dict(parse_spec(SHORT)), None, 'componentwise', 'circle', "
+            "compile=False))[1]\n"
+            "print(compiled.cache_key(ca.integrator(loop._fname, 'cvodes', loop._dae, 0.0, loop.tgrid, loop._opts)))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert out.stdout.strip() == key and len(key) == 64
+    tighter = ca.integrator(loop._fname, "cvodes", loop._dae, 0.0, loop.tgrid, {**loop._opts, "reltol": 1e-9})
+    shorter = ca.integrator(loop._fname, "cvodes", loop._dae, 0.0, loop.tgrid[:-1], loop._opts)
+    assert len({key, compiled.cache_key(tighter), compiled.cache_key(shorter)}) == 3
+
+
+def test_a_cache_hit_runs_as_a_fresh_compile_and_as_the_virtual_machine(short, cache):
+    """Cold: compiled and stored; warm: loaded; both runs equal the virtual machine's to the last bit (gcc -O2
+    -ffp-contract=off, no fast-math), also for the batch mode's final-value integrator."""
+    spec, vm = short
+    cold = ClosedLoop(spec, vm.model, vm.ref, vm.law, compile=True)
+    assert {k: b.how for k, b in cold.builds.items()} == {"integrator": "compiled", "grid": "compiled"}
+    assert len(list(cache.glob("*.casadi"))) == 2 and not list(cache.glob("*.tmp"))
+    warm = ClosedLoop(spec, vm.model, vm.ref, vm.law, compile=True)
+    assert {k: b.how for k, b in warm.builds.items()} == {"integrator": "cache", "grid": "cache"}
+    assert warm.compiled and not vm.compiled
+    masses = np.asarray(spec.arm.masses) * [1.2, 0.9]
+    kw = {"amplitude": [1.5, -0.4], "disturbance_seed": 7, "offset": [0.01, 0.0]}
+    ref = vm.simulate(masses, **kw)
+    _same_run(cold.simulate(masses, **kw), ref)
+    _same_run(warm.simulate(masses, **kw), ref)
+    pts = np.asarray(spec.arm.masses) * np.array([[1.0, 1.0], [1.27, 0.8]])
+    a, b = vm.simulate_batch(pts), warm.simulate_batch(pts)
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_a_corrupt_cache_entry_is_recompiled(short, cache):
+    """A byte flipped in a stored integrator fails its checksum: the loop compiles again, replaces the entry, and
+    runs as the virtual machine does; the next loop loads the repaired entry."""
+    spec, vm = short
+    first = ClosedLoop(spec, vm.model, vm.ref, vm.law, compile=True)
+    path = Path(first.builds["integrator"].detail)
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0x20
+    path.write_bytes(bytes(data))
+    again = ClosedLoop(spec, vm.model, vm.ref, vm.law, compile=True)
+    assert again.builds["integrator"].how == "compiled" and "checksum" in again.builds["integrator"].detail
+    assert again.builds["grid"].how == "cache"
+    _same_run(again.simulate(spec.arm.masses), vm.simulate(spec.arm.masses))
+    assert ClosedLoop(spec, vm.model, vm.ref, vm.law, compile=True).builds["integrator"].how == "cache"
+
+
+def _entry(key: str, payload: str) -> bytes:
+    """A cache entry as the module writes one (header with a valid checksum)."""
+    return f"smc-verify-compiled-1 {key} {hashlib.sha256(payload.encode()).hexdigest()}\n{payload}".encode()
+
+
+@pytest.mark.parametrize("damage", ["truncated", "empty", "other key", "garbage payload", "another function"])
+def test_a_bad_entry_never_gives_a_wrong_function(cache, damage):
+    """Whatever sits under the key — half a file, another key's header, a payload CasADi cannot read, or a valid
+    compiled function of another problem (checksum and all) — is rejected and the function compiled again."""
+    vm, first = _vm_and_compiled(_small())
+    assert first.how == "compiled"
+    path = Path(first.detail)
+    key = path.stem
+    if damage == "truncated":
+        path.write_bytes(path.read_bytes()[:1000])
+    elif damage == "empty":
+        path.write_bytes(b"")
+    elif damage == "other key":
+        path.write_bytes(path.read_bytes().replace(key.encode(), b"0" * 64, 1))
+    elif damage == "garbage payload":
+        path.write_bytes(_entry(key, "not a serialized casadi function"))
+    else:  # a real compiled function of the same signature that computes something else
+        x, p = ca.SX.sym("x", 3), ca.SX.sym("p", 2)
+        with compiled.build_folder():
+            other = ca.Function("small", [x, p], [ca.vertcat(x[0] + p[0], x[1] * p[1])], compiled.jit_options())
+            path.write_bytes(_entry(key, other.serialize()))
+    again = compiled.compiled(*_small())
+    assert again.how == "compiled" and "cache entry replaced" in again.detail, again
+    args = [np.array([0.3, -0.002, 0.7]), np.array([1.3, 0.4])]
+    assert np.array_equal(np.asarray(again.function(*args)), np.asarray(vm(*args)))
+    assert compiled.compiled(*_small()).how == "cache"
+
+
+def test_no_compiler_or_a_failed_compilation_falls_back_to_the_virtual_machine(short, cache, monkeypatch):
+    """Without gcc nothing is compiled or written; a compiler error leaves the virtual machine's function."""
+    vm, build = _small()
+
+    def broken(jit):
+        raise RuntimeError("Error in Function::Function\n.../shell_compiler.cpp: Compilation failed")
+
+    failed = compiled.compiled(vm, broken)
+    assert failed.how == "vm" and failed.function is vm and "Compilation failed" in failed.detail
+    monkeypatch.setattr(compiled, "_compiler_id", lambda: None)
+    none = compiled.compiled(vm, build)
+    assert none.how == "vm" and none.function is vm and "no C compiler" in none.detail
+    spec, loop = short
+    plain = ClosedLoop(spec, loop.model, loop.ref, loop.law, compile=True)
+    assert not plain.compiled and plain.builds["grid"].how == "vm"
+    assert not cache.exists()
+    _same_run(plain.simulate(spec.arm.masses), loop.simulate(spec.arm.masses))
+
+
+def test_a_failed_write_leaves_no_partial_file_and_the_old_entry(cache, monkeypatch):
+    """The entry is written to a temporary file and moved into place: when the move fails the temporary file is
+    removed and the previous entry stays whole (a concurrent reader sees one or the other)."""
+    first = compiled.compiled(*_small())
+    path = Path(first.detail)
+    before = path.read_bytes()
+
+    def no_replace(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(compiled.os, "replace", no_replace)
+    path.write_bytes(b"")  # force a recompilation, whose store then fails
+    again = compiled.compiled(*_small())
+    assert again.how == "compiled" and again.detail.startswith("not stored: disk full")
+    assert [p.name for p in cache.iterdir()] == [path.name] and path.read_bytes() == b""
+    monkeypatch.undo()
+    monkeypatch.setenv("SMC_VERIFY_CACHE", str(cache.parent))
+    assert compiled.compiled(*_small()).how == "compiled" and path.read_bytes()[:80] == before[:80]
+
+
+def test_where_the_cache_is(monkeypatch, tmp_path):
+    """$SMC_VERIFY_CACHE, else $XDG_CACHE_HOME/smc-verify, else ~/.cache/smc-verify."""
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.delenv("SMC_VERIFY_CACHE", raising=False)
+    monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
+    assert compiled.cache_dir() == tmp_path / "home" / ".cache" / "smc-verify" / "compiled"
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert compiled.cache_dir() == tmp_path / "xdg" / "smc-verify" / "compiled"
+    monkeypatch.setenv("SMC_VERIFY_CACHE", str(tmp_path / "mine"))
+    assert compiled.cache_dir() == tmp_path / "mine" / "compiled"
+
+
+def test_the_switch(short, cache):
+    """simulation.compile: "always" compiles the loop, "auto" (default) and "never" do not; any other value is
+    refused naming the field; the spec's hash does not depend on it."""
+    spec, loop = short
+    assert spec.simulation.compile == "auto"
+    specs = {m: parse_spec(SHORT + f'compile = "{m}"\n') for m in ("always", "never")}
+    assert spec_sha256(specs["always"]) == spec_sha256(specs["never"]) == spec_sha256(spec)
+    assert spec_to_dict(specs["never"])["simulation"]["compile"] == "never"
+    assert "compile" not in spec_to_dict(spec)["simulation"]
+    built = {m: ClosedLoop(s, loop.model, loop.ref, loop.law).compiled for m, s in {**specs, "auto": spec}.items()}
+    assert built == {"always": True, "never": False, "auto": False}
+    with pytest.raises(SpecError, match=r'^simulation\.compile = "fast": must be one of auto, always, never$'):
+        parse_spec(SHORT + 'compile = "fast"\n')
