@@ -16,6 +16,8 @@ seconds per loop (about 1 s for three joints, 8 s for six). :func:`compiled` pay
   ``<cache>`` is ``$SMC_VERIFY_CACHE``, else ``$XDG_CACHE_HOME/smc-verify``, else ``~/.cache/smc-verify``.
 * **Writing** is atomic: a temporary file in the same folder, then :func:`os.replace`; a concurrent process (a
   Dask worker) sees the old entry, no entry, or the whole new one, never half a file.
+* **Size**: after a write, the least recently used entries (a load touches its entry) are removed while the
+  folder holds more than :data:`MAX_BYTES`; delete the folder to empty the cache.
 * **Loading** checks the header, the key and the payload's sha256 before CasADi sees a byte, then compares the
   loaded function with the virtual machine's at a seeded random input (for an integrator: its right-hand side,
   Jacobian and quadrature functions). Any failure — no compiler, a corrupt or foreign file, a load error, a
@@ -48,6 +50,8 @@ __all__ = ["COMPILER", "FLAGS", "Compiled", "build_folder", "cache_dir", "cache_
 
 COMPILER = "gcc"
 FLAGS = ("-O2", "-ffp-contract=off")
+MAX_BYTES = 2 * 2**30
+"""The cache's size bound (entries are 1-5 MB: a loop of 2 to 6 joints)."""
 _TAG = "smc-verify-compiled-1"
 # seeded random inputs at which a compiled function must equal the virtual machine's: one is enough to tell a
 # wrong function (a mapped function is compared at each of its points), and a loaded entry pays for each
@@ -179,6 +183,25 @@ def _write(path: Path, key: str, payload: str) -> None:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+    _prune(path.parent, keep=path)
+
+
+def _prune(folder: Path, keep: Path) -> None:
+    """Remove the least recently used entries of ``folder`` (not ``keep``) while it holds more than
+    :data:`MAX_BYTES`. An entry another process removes meanwhile is simply gone (it compiles again)."""
+    entries = []
+    for p in folder.glob("*.casadi"):
+        with contextlib.suppress(OSError):
+            st = p.stat()
+            entries.append((st.st_mtime, st.st_size, p))
+    total = sum(size for _, size, _ in entries)
+    for _, size, p in sorted(entries):
+        if total <= MAX_BYTES:
+            break
+        if p != keep:
+            with contextlib.suppress(OSError):
+                p.unlink()
+            total -= size
 
 
 def compiled(vm: ca.Function, build: Callable[[dict], ca.Function], parts: Sequence[str] = ()) -> Compiled:
@@ -203,6 +226,8 @@ def compiled(vm: ca.Function, build: Callable[[dict], ca.Function], parts: Seque
                 new = ca.Function.deserialize(payload)
             why = _agree(vm, new, parts)
             if not why:
+                with contextlib.suppress(OSError):  # used now: the last to be pruned
+                    os.utime(path)
                 return Compiled(new, "cache", str(path))
         except (OSError, ValueError, RuntimeError) as exc:  # unreadable, corrupt, foreign, or does not load
             why = _last_line(exc)

@@ -14,6 +14,15 @@ if os.environ.get("CI"):
     settings.load_profile("ci")
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _compiled_cache(tmp_path_factory):
+    """Compiled CasADi functions (sim.compiled) go to a cache of this session, not the user's."""
+    patch = pytest.MonkeyPatch()
+    patch.setenv("SMC_VERIFY_CACHE", str(tmp_path_factory.mktemp("smc-verify-cache")))
+    yield
+    patch.undo()
+
+
 @pytest.fixture(scope="session")
 def spec():
     return default_spec()

@@ -190,6 +190,22 @@ def test_a_failed_write_leaves_no_partial_file_and_the_old_entry(cache, monkeypa
     assert compiled.compiled(*_small()).how == "compiled" and path.read_bytes()[:80] == before[:80]
 
 
+def test_the_least_recently_used_entries_go_when_the_cache_is_full(cache, monkeypatch):
+    """Past MAX_BYTES a write removes the entries used longest ago, never the one just written."""
+    vm, build = _small()
+    first = Path(compiled.compiled(vm, build).detail)
+    cache.joinpath("old.casadi").write_bytes(b"x" * 1000)
+    cache.joinpath("older.casadi").write_bytes(b"x" * 1000)
+    os.utime(cache / "older.casadi", (1e9, 1e9))
+    os.utime(cache / "old.casadi", (1.2e9, 1.2e9))
+    os.utime(first, (1.1e9, 1.1e9))
+    assert compiled.compiled(vm, build).how == "cache" and first.stat().st_mtime > 1.5e9  # a load touches it
+    monkeypatch.setattr(compiled, "MAX_BYTES", first.stat().st_size + 1500)
+    first.write_bytes(b"")  # recompiled and written again: the write prunes
+    assert compiled.compiled(vm, build).how == "compiled"
+    assert sorted(p.name for p in cache.iterdir()) == sorted([first.name, "old.casadi"])
+
+
 def test_where_the_cache_is(monkeypatch, tmp_path):
     """$SMC_VERIFY_CACHE, else $XDG_CACHE_HOME/smc-verify, else ~/.cache/smc-verify."""
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
