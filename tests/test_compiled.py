@@ -231,3 +231,27 @@ def test_the_switch(short, cache):
     assert built == {"always": True, "never": False, "auto": False}
     with pytest.raises(SpecError, match=r'^simulation\.compile = "fast": must be one of auto, always, never$'):
         parse_spec(SHORT + 'compile = "fast"\n')
+
+
+@pytest.mark.slow
+def test_a_three_link_arm_compiled_runs_as_the_virtual_machine(cache):
+    """The 3-link example (gravity, payload, inertias, friction; 0.2 s): compiled (cold and from the cache) and
+    virtual-machine runs agree to the last bit, and the campaign's lean run reuses the loop's compiled integrator."""
+    from sim.campaign.fast import FastLoop
+    from sim.cases import point_at
+    from tests.test_campaign_nlink import ROOT as NROOT
+    from tests.test_campaign_nlink import _short
+
+    spec = parse_spec(_short(NROOT / "examples/nlink/arm3.toml", 0.2))
+    ctx = context(spec_to_dict(spec), None, "componentwise", spec.trajectory[0].name, compile=False)
+    vm = build_loop(ctx)[1]
+    pt = point_at(spec, "x", [0.1, -0.1, 0.05, 0.1, 0.0, -0.1, 0.2, 0.0, 0.0, 0.0])
+    ref = vm.simulate(pt, offset=[0.01, 0.0, -0.01])
+    for how in ("compiled", "cache"):
+        loop = ClosedLoop(spec, vm.model, vm.ref, vm.law, compile=True)
+        assert {b.how for b in loop.builds.values()} == {how}
+        _same_run(loop.simulate(pt, offset=[0.01, 0.0, -0.01]), ref)
+    fast = FastLoop(loop)
+    assert fast.integrator is loop.integrator and fast.compiled
+    lean = fast.simulate(pt, offset=[0.01, 0.0, -0.01])
+    assert all(np.array_equal(lean.arrays[k], ref.arrays[k]) for k in lean.arrays) and lean.INE == ref.INE
