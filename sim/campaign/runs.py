@@ -164,9 +164,10 @@ def objective_value(row: dict[str, Any], objective: str) -> float:
 
 
 COMPILE_FROM = 200
-"""Campaigns of at least this many runs compile the rows' evaluation (:mod:`sim.campaign.fast`); smaller ones
-evaluate in CasADi's virtual machine, since compiling (about 1.5 s per worker for the paper's arm, 10 s and more
-for three links) would cost more than it saves (≈ 40 ms per run)."""
+"""Campaigns of at least this many runs compile the rows' evaluation (:mod:`sim.campaign.fast`) when
+``simulation.compile`` is "auto"; smaller ones evaluate in CasADi's virtual machine, since compiling (about 1.5 s
+for the paper's arm, 2-11 s for 3 to 6 links, once per machine: :mod:`sim.compiled` caches it) or loading (0.1-0.6 s
+per worker) would cost more than it saves (≈ 40 ms per run)."""
 
 
 def context(spec_dict: dict[str, Any], certificate: dict[str, Any] | None, controller: str,
