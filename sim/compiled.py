@@ -9,19 +9,24 @@ seconds per loop (about 1 s for three joints, 8 s for six). :func:`compiled` pay
   sparsity, the integrator's grid and options). The serialization is the same in every process for the same
   function (``tests/test_compiled.py`` checks it across processes), so equal loops share one entry and any
   change of model, law, reference, tolerance or grid is a new one.
-* **Entry**: ``<cache>/compiled/<key>.casadi``: one header line (tag, key, sha256 of the payload) and the
-  compiled function serialized by CasADi with its shared library embedded (``jit_serialize = "embed"``). An
-  integrator's derived functions can only be handed to CVODES that way: CasADi loads them (as
-  ``casadi.external`` functions of the embedded library) when it deserializes the integrator.
+* **Entry**: ``<cache>/compiled/<key>.casadi``: one header line (tag, key, sha256 of the payload, the folder of
+  the shared library and the library's sha256) and the compiled function serialized by CasADi with a link to its
+  library (``jit_serialize = "link"``), which stays in its own folder ``<cache>/compiled/<key16>-XXXXXXXX/``,
+  written once and never changed. An integrator's derived functions can only be handed to CVODES that way:
+  CasADi loads them from the library (as ``casadi.external`` functions) when it deserializes the integrator.
   ``<cache>`` is ``$SMC_VERIFY_CACHE``, else ``$XDG_CACHE_HOME/smc-verify``, else ``~/.cache/smc-verify``.
-* **Writing** is atomic: a temporary file in the same folder, then :func:`os.replace`; a concurrent process (a
-  Dask worker) sees the old entry, no entry, or the whole new one, never half a file.
-* **Size**: after a write, the least recently used entries (a load touches its entry) are removed while the
-  folder holds more than :data:`MAX_BYTES`; delete the folder to empty the cache.
-* **Loading** checks the header, the key and the payload's sha256 before CasADi sees a byte, then compares the
-  loaded function with the virtual machine's at a seeded random input (for an integrator: its right-hand side,
-  Jacobian and quadrature functions). Any failure — no compiler, a corrupt or foreign file, a load error, a
-  mismatch — falls back to compiling again, or to the virtual machine; never to a different function.
+* **Writing** is atomic: the library is compiled in a fresh folder, then the entry is written to a temporary file
+  in the same folder and moved into place with :func:`os.replace`; a concurrent process (a Dask worker) sees the
+  old entry, no entry, or the whole new one with its whole library, never half a file. (CasADi's ``embed`` mode
+  would rewrite the library at its build path on every load, a race between processes: not used.)
+* **Size**: after a write, the least recently used entries (a load touches its entry) and their libraries are
+  removed while the folder holds more than :data:`MAX_BYTES`, and so are libraries no entry names (an older
+  compilation's, after an hour); delete the folder to empty the cache.
+* **Loading** checks the header, the key, the payload's and the library's sha256 before CasADi sees a byte, then
+  compares the loaded function with the virtual machine's at a seeded random input (for an integrator: its
+  right-hand side, Jacobian and quadrature functions). Any failure — no compiler, a corrupt or foreign file, a
+  moved cache, a load error, a mismatch — falls back to compiling again, or to the virtual machine; never to a
+  different function.
 
 Flags: ``-O2 -ffp-contract=off``, no fast-math. gcc contracts a·b + c into a fused multiply-add by default
 wherever the target has one (not the x86-64 baseline, but e.g. aarch64), which changes the last bits; with
@@ -38,6 +43,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NamedTuple
@@ -52,7 +58,8 @@ COMPILER = "gcc"
 FLAGS = ("-O2", "-ffp-contract=off")
 MAX_BYTES = 2 * 2**30
 """The cache's size bound (entries are 1-5 MB: a loop of 2 to 6 joints)."""
-_TAG = "smc-verify-compiled-1"
+_TAG = "smc-verify-compiled-2"
+_ORPHAN_AGE = 3600.0  # s: a library folder no entry names is removed after this long (a compilation takes less)
 # seeded random inputs at which a compiled function must equal the virtual machine's: one is enough to tell a
 # wrong function (a mapped function is compared at each of its points), and a loaded entry pays for each
 _PROBES = 1
@@ -86,13 +93,13 @@ def _compiler_id() -> str | None:
 
 def jit_options() -> dict | None:
     """CasADi options that compile a function with the system C compiler (:data:`FLAGS`), or None when there is
-    none. The compiled function serializes with its library embedded (what the cache stores)."""
+    none. The compiled function serializes with a link to its library (what the cache stores)."""
     if _compiler_id() is None:
         return None
     # the files are removed with the folder they are built in (build_folder); CasADi's own clean-up looks for
     # the sources in the wrong place
     return {"jit": True, "compiler": "shell", "jit_cleanup": False, "jit_temp_suffix": True,
-            "jit_serialize": "embed",
+            "jit_serialize": "link",
             "jit_options": {"compiler": COMPILER, "flags": list(FLAGS), "verbose": False, "cleanup": False}}
 
 
@@ -101,7 +108,7 @@ def build_folder():
     """Work in a fresh temporary folder while CasADi compiles or loads, and remove it afterwards.
 
     The JIT writes its C sources into the working directory (the integrator's derived functions ignore the
-    compiler's ``directory`` option), and loading an embedded library leaves a file there too; a process is
+    compiler's ``directory`` option), and loading a compiled function leaves an empty file there too; a process is
     single-threaded while it builds its loops, so changing its working directory for that moment is safe. A
     loaded shared library stays valid after its file is removed."""
     here = os.getcwd()
@@ -156,26 +163,51 @@ def _agree(vm: ca.Function, new: ca.Function, parts: Sequence[str]) -> str:
     return ""
 
 
+def _digest(folder: Path) -> str:
+    """sha256 of the shared libraries in ``folder`` (names and bytes, in name order)."""
+    h = hashlib.sha256()
+    for lib in sorted(folder.glob("*.so")):
+        h.update(lib.name.encode() + b"\0" + lib.read_bytes())
+    return h.hexdigest()
+
+
+def _header(path: Path) -> list[str]:
+    """The header fields of the entry ``path`` (tag, key, payload sha256, library folder, library sha256)."""
+    with open(path, "rb") as f:
+        fields = f.readline().decode("ascii", "replace").rstrip("\n").split(" ")
+    if len(fields) != 5 or fields[0] != _TAG or "/" in fields[3] or fields[3] in ("", ".", ".."):
+        raise ValueError("not a cache entry of this version")
+    return fields
+
+
 def _read(path: Path, key: str) -> str:
-    """The payload of the entry ``path`` after its header, key and checksum are checked (ValueError if not)."""
-    data = path.read_bytes()
-    head, sep, payload = data.partition(b"\n")
+    """The payload of the entry ``path`` after its header, key, payload and library checksums are checked
+    (ValueError if not)."""
+    head, sep, payload = path.read_bytes().partition(b"\n")
     fields = head.decode("ascii", "replace").split(" ")
-    if not sep or len(fields) != 3 or fields[0] != _TAG or fields[1] != key:
+    if not sep or len(fields) != 5 or fields[0] != _TAG or fields[1] != key or "/" in fields[3]:
         raise ValueError("not an entry for this key")
     if hashlib.sha256(payload).hexdigest() != fields[2]:
         raise ValueError("checksum mismatch (corrupt file)")
+    folder = path.parent / fields[3]
+    if not folder.is_dir() or _digest(folder) != fields[4]:
+        raise ValueError("library missing or changed (checksum mismatch)")
     return payload.decode()
 
 
-def _write(path: Path, key: str, payload: str) -> None:
-    """Store ``payload`` under ``path`` atomically (a temporary file in the same folder, then os.replace)."""
+def _write(path: Path, key: str, payload: str, folder: Path) -> None:
+    """Store ``payload`` (linking the library in ``folder``) under ``path`` atomically: a temporary file in the
+    same folder, then os.replace. The entry it replaces loses its library."""
     data = payload.encode()
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        old = path.parent / _header(path)[3]
+    except (OSError, ValueError):
+        old = None
     fd, tmp = tempfile.mkstemp(prefix=f".{key[:16]}-", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
-            f.write(f"{_TAG} {key} {hashlib.sha256(data).hexdigest()}\n".encode() + data)
+            f.write(f"{_TAG} {key} {hashlib.sha256(data).hexdigest()} {folder.name} {_digest(folder)}\n".encode()
+                    + data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -183,25 +215,72 @@ def _write(path: Path, key: str, payload: str) -> None:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+    if old is not None and old != folder:  # a process that loaded it keeps its mapped copy
+        shutil.rmtree(old, ignore_errors=True)
     _prune(path.parent, keep=path)
 
 
-def _prune(folder: Path, keep: Path) -> None:
-    """Remove the least recently used entries of ``folder`` (not ``keep``) while it holds more than
-    :data:`MAX_BYTES`. An entry another process removes meanwhile is simply gone (it compiles again)."""
-    entries = []
+def _size(p: Path) -> int:
+    """Bytes of a file or of the files in a folder (0 if it is gone)."""
+    try:
+        return sum(f.stat().st_size for f in p.iterdir()) if p.is_dir() else p.stat().st_size
+    except OSError:
+        return 0
+
+
+def _prune(folder: Path, keep: Path | None) -> None:
+    """Remove the least recently used entries of ``folder`` (not ``keep``) with their libraries while it holds more
+    than :data:`MAX_BYTES`, and library folders no entry names once older than an hour. Whatever another process
+    removes meanwhile is simply gone (it compiles again)."""
+    entries, named = [], set()
     for p in folder.glob("*.casadi"):
+        try:
+            lib = folder / _header(p)[3]
+            named.add(lib.name)
+        except (OSError, ValueError):
+            lib = None
         with contextlib.suppress(OSError):
-            st = p.stat()
-            entries.append((st.st_mtime, st.st_size, p))
-    total = sum(size for _, size, _ in entries)
-    for _, size, p in sorted(entries):
+            entries.append((p.stat().st_mtime, _size(p) + (_size(lib) if lib else 0), p, lib))
+    now = time.time()
+    for d in folder.iterdir():
+        with contextlib.suppress(OSError):
+            if d.is_dir() and d.name not in named and now - d.stat().st_mtime > _ORPHAN_AGE:
+                shutil.rmtree(d, ignore_errors=True)
+    total = sum(e[1] for e in entries)
+    for _, size, p, lib in sorted(entries, key=lambda e: e[0]):
         if total <= MAX_BYTES:
             break
         if p != keep:
             with contextlib.suppress(OSError):
                 p.unlink()
+            if lib is not None:
+                shutil.rmtree(lib, ignore_errors=True)
             total -= size
+
+
+@contextlib.contextmanager
+def _library_folder(key: str):
+    """A new folder in the cache for a compilation's library, the working directory meanwhile; removed unless
+    the caller keeps it (``keep[0] = True``), the sources and objects removed either way."""
+    try:
+        cache = cache_dir()
+        cache.mkdir(parents=True, exist_ok=True)
+        folder = Path(tempfile.mkdtemp(prefix=f"{key[:16]}-", dir=cache))
+    except OSError:  # no writable cache: compile in a temporary folder, not stored
+        folder = Path(tempfile.mkdtemp(prefix="smc-verify-jit-"))
+    keep = [False]
+    here = os.getcwd()
+    os.chdir(folder)
+    try:
+        yield folder, keep
+    finally:
+        os.chdir(here)
+        for f in folder.iterdir():
+            if f.suffix != ".so":
+                with contextlib.suppress(OSError):
+                    f.unlink()
+        if not keep[0]:
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 def compiled(vm: ca.Function, build: Callable[[dict], ca.Function], parts: Sequence[str] = ()) -> Compiled:
@@ -232,21 +311,23 @@ def compiled(vm: ca.Function, build: Callable[[dict], ca.Function], parts: Seque
         except (OSError, ValueError, RuntimeError) as exc:  # unreadable, corrupt, foreign, or does not load
             why = _last_line(exc)
     try:
-        with build_folder():
+        with _library_folder(key) as (folder, keep):
             new = build(jit)
-            # the embedded library is read from the build folder: serialize before it goes
             payload = new.serialize()
+            bad = _agree(vm, new, parts)
+            if bad:
+                return Compiled(vm, "vm", f"compiled function rejected: {bad}")
+            replaced = f"; cache entry replaced ({why})" if why else ""
+            try:
+                if folder.parent != path.parent:
+                    raise OSError(f"{path.parent} is not writable")
+                _write(path, key, payload, folder)
+            except OSError as exc:  # the library goes with its folder; the loaded copy stays valid
+                return Compiled(new, "compiled", f"not stored: {exc}{replaced}")
+            keep[0] = True
+            return Compiled(new, "compiled", f"{path}{replaced}")
     except RuntimeError as exc:  # the compiler failed or its library did not load
         return Compiled(vm, "vm", f"compilation failed: {_last_line(exc)}")
-    bad = _agree(vm, new, parts)
-    if bad:
-        return Compiled(vm, "vm", f"compiled function rejected: {bad}")
-    replaced = f"; cache entry replaced ({why})" if why else ""
-    try:
-        _write(path, key, payload)
-    except OSError as exc:
-        return Compiled(new, "compiled", f"not stored: {exc}{replaced}")
-    return Compiled(new, "compiled", f"{path}{replaced}")
 
 
 def _last_line(exc: BaseException) -> str:

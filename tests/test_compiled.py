@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -118,32 +119,49 @@ def test_a_corrupt_cache_entry_is_recompiled(short, cache):
     assert ClosedLoop(spec, vm.model, vm.ref, vm.law, compile=True).builds["integrator"].how == "cache"
 
 
-def _entry(key: str, payload: str) -> bytes:
-    """A cache entry as the module writes one (header with a valid checksum)."""
-    return f"smc-verify-compiled-1 {key} {hashlib.sha256(payload.encode()).hexdigest()}\n{payload}".encode()
+def _with_key(entry: bytes, key: str, payload: bytes | None = None) -> bytes:
+    """``entry`` (a stored entry) with the header's key replaced and, if given, another payload with its valid
+    checksum: a well-formed entry whose library is the original's."""
+    head, _, body = entry.partition(b"\n")
+    f = head.decode().split(" ")
+    body = body if payload is None else payload
+    return " ".join([f[0], key, hashlib.sha256(body).hexdigest(), *f[3:]]).encode() + b"\n" + body
 
 
-@pytest.mark.parametrize("damage", ["truncated", "empty", "other key", "garbage payload", "another function"])
+@pytest.mark.parametrize("damage", ["truncated", "empty", "other key", "garbage payload", "library changed",
+                                    "library gone", "another function"])
 def test_a_bad_entry_never_gives_a_wrong_function(cache, damage):
-    """Whatever sits under the key — half a file, another key's header, a payload CasADi cannot read, or a valid
-    compiled function of another problem (checksum and all) — is rejected and the function compiled again."""
+    """Whatever sits under the key — half a file, another key's header, a payload CasADi cannot read, a library
+    changed or removed, or a valid compiled function of another problem (checksums and all) — is rejected and the
+    function compiled again."""
     vm, first = _vm_and_compiled(_small())
     assert first.how == "compiled"
     path = Path(first.detail)
     key = path.stem
+    lib = cache / path.read_bytes().split(b"\n", 1)[0].decode().split(" ")[3]
+    assert [p.suffix for p in lib.iterdir()] == [".so"]  # sources and objects removed
     if damage == "truncated":
         path.write_bytes(path.read_bytes()[:1000])
     elif damage == "empty":
         path.write_bytes(b"")
     elif damage == "other key":
-        path.write_bytes(path.read_bytes().replace(key.encode(), b"0" * 64, 1))
+        path.write_bytes(_with_key(path.read_bytes(), "0" * 64))
     elif damage == "garbage payload":
-        path.write_bytes(_entry(key, "not a serialized casadi function"))
-    else:  # a real compiled function of the same signature that computes something else
+        path.write_bytes(_with_key(path.read_bytes(), key, b"not a serialized casadi function"))
+    elif damage == "library changed":
+        so = next(lib.iterdir())
+        data = bytearray(so.read_bytes())
+        data[len(data) // 2] ^= 0x01
+        so.unlink()  # a new file: this process has the old one mapped (libraries are never rewritten in place)
+        so.write_bytes(bytes(data))
+    elif damage == "library gone":
+        shutil.rmtree(lib)
+    else:  # a real compiled function of the same signature that computes something else, stored under this key
         x, p = ca.SX.sym("x", 3), ca.SX.sym("p", 2)
-        with compiled.build_folder():
-            other = ca.Function("small", [x, p], [ca.vertcat(x[0] + p[0], x[1] * p[1])], compiled.jit_options())
-            path.write_bytes(_entry(key, other.serialize()))
+        wrong = [ca.vertcat(x[0] + p[0], x[1] * p[1])]
+        other = compiled.compiled(ca.Function("small", [x, p], wrong),
+                                  lambda jit: ca.Function("small", [x, p], wrong, jit))
+        path.write_bytes(_with_key(Path(other.detail).read_bytes(), key))
     again = compiled.compiled(*_small())
     assert again.how == "compiled" and "cache entry replaced" in again.detail, again
     args = [np.array([0.3, -0.002, 0.7]), np.array([1.3, 0.4])]
@@ -166,16 +184,17 @@ def test_no_compiler_or_a_failed_compilation_falls_back_to_the_virtual_machine(s
     spec, loop = short
     plain = ClosedLoop(spec, loop.model, loop.ref, loop.law, compile=True)
     assert not plain.compiled and plain.builds["grid"].how == "vm"
-    assert not cache.exists()
+    assert list(cache.iterdir()) == []  # the failed compilation's folder removed, nothing stored
     _same_run(plain.simulate(spec.arm.masses), loop.simulate(spec.arm.masses))
 
 
 def test_a_failed_write_leaves_no_partial_file_and_the_old_entry(cache, monkeypatch):
-    """The entry is written to a temporary file and moved into place: when the move fails the temporary file is
-    removed and the previous entry stays whole (a concurrent reader sees one or the other)."""
+    """The entry is written to a temporary file and moved into place: when the move fails the temporary file and
+    the new library are removed and the previous entry stays as it was (a concurrent reader sees one or the
+    other); the function compiled meanwhile is still used."""
     first = compiled.compiled(*_small())
     path = Path(first.detail)
-    before = path.read_bytes()
+    before = sorted(p.name for p in cache.iterdir())
 
     def no_replace(src, dst):
         raise OSError("disk full")
@@ -184,26 +203,37 @@ def test_a_failed_write_leaves_no_partial_file_and_the_old_entry(cache, monkeypa
     path.write_bytes(b"")  # force a recompilation, whose store then fails
     again = compiled.compiled(*_small())
     assert again.how == "compiled" and again.detail.startswith("not stored: disk full")
-    assert [p.name for p in cache.iterdir()] == [path.name] and path.read_bytes() == b""
-    monkeypatch.undo()
-    monkeypatch.setenv("SMC_VERIFY_CACHE", str(cache.parent))
-    assert compiled.compiled(*_small()).how == "compiled" and path.read_bytes()[:80] == before[:80]
+    assert sorted(p.name for p in cache.iterdir()) == before and path.read_bytes() == b""
+    args = [np.array([0.3, -0.002, 0.7]), np.array([1.3, 0.4])]
+    assert np.array_equal(np.asarray(again.function(*args)), np.asarray(first.function(*args)))
 
 
 def test_the_least_recently_used_entries_go_when_the_cache_is_full(cache, monkeypatch):
-    """Past MAX_BYTES a write removes the entries used longest ago, never the one just written."""
+    """Past MAX_BYTES the entries used longest ago go with their libraries, never the one just written; a load
+    counts as a use; a library folder no entry names goes after an hour."""
     vm, build = _small()
     first = Path(compiled.compiled(vm, build).detail)
-    cache.joinpath("old.casadi").write_bytes(b"x" * 1000)
     cache.joinpath("older.casadi").write_bytes(b"x" * 1000)
-    os.utime(cache / "older.casadi", (1e9, 1e9))
+    cache.joinpath("old.casadi").write_bytes(b"x" * 1000)
+    orphan = cache / "0123456789abcdef-orphan"
+    orphan.mkdir()
+    (orphan / "lib.so").write_bytes(b"x" * 10)
+    os.utime(cache / "older.casadi", (1.0e9, 1.0e9))
     os.utime(cache / "old.casadi", (1.2e9, 1.2e9))
     os.utime(first, (1.1e9, 1.1e9))
     assert compiled.compiled(vm, build).how == "cache" and first.stat().st_mtime > 1.5e9  # a load touches it
-    monkeypatch.setattr(compiled, "MAX_BYTES", first.stat().st_size + 1500)
-    first.write_bytes(b"")  # recompiled and written again: the write prunes
-    assert compiled.compiled(vm, build).how == "compiled"
-    assert sorted(p.name for p in cache.iterdir()) == sorted([first.name, "old.casadi"])
+    total = sum(f.stat().st_size for f in cache.rglob("*") if f.is_file()) - 10
+    monkeypatch.setattr(compiled, "MAX_BYTES", total - 1)
+    compiled._prune(cache, keep=None)
+    assert (orphan.exists(), (cache / "older.casadi").exists(), (cache / "old.casadi").exists()) == (
+        True, False, True)  # the orphan is young; the least recently used entry went
+    os.utime(orphan, (1e9, 1e9))
+    monkeypatch.setattr(compiled, "MAX_BYTES", 0)
+    compiled._prune(cache, keep=first)
+    assert [p.name for p in cache.iterdir() if p.suffix == ".casadi"] == [first.name] and not orphan.exists()
+    assert compiled.compiled(vm, build).how == "cache"  # the kept entry still has its library
+    compiled._prune(cache, keep=None)
+    assert list(cache.iterdir()) == []
 
 
 def test_where_the_cache_is(monkeypatch, tmp_path):
