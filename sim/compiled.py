@@ -2,7 +2,8 @@
 
 Compiling a closed loop's functions (the integrator's right-hand side, Jacobian and quadratures; the outputs on
 the grid) with the system C compiler makes a run several times faster than CasADi's virtual machine, but costs
-seconds per loop (about 1 s for three joints, 8 s for six). :func:`compiled` pays that once per machine:
+seconds per loop (1 s of CPU for two joints to 11 s for six, `bench/sim.py`). :func:`compiled` pays that once per
+machine:
 
 * **Key**: sha256 of this module's format tag, the CasADi version, the compiler (its path, version and target),
   the flags, and ``Function.serialize()`` of the virtual-machine function (the whole problem: expressions,
