@@ -55,10 +55,10 @@ from .checkcore import (
     _value_check,
 )
 from .checkloewner import loewner_uppers
-from .exact import exact_inverse, m_matrix_test, shifted_identity_minus
+from .exact import check_m_certificate, exact_inverse, m_matrix_test, shifted_identity_minus
 from .schema import schema_errors
 
-__all__ = ["BoxEvaluator", "covers", "examine", "reprove", "summary"]
+__all__ = ["BoxEvaluator", "covers", "examine", "reprove", "scale_endpoints", "summary"]
 
 PRECISION_BITS = 96
 CHAIN_FORMULATIONS = ("separated", "product")
@@ -657,7 +657,7 @@ def _centre(lo: list[float], hi: list[float]) -> list[float]:
 def reprove(ev: BoxEvaluator, boxes: list[tuple], targets: dict, inside=None, max_depth: int = MAX_DEPTH,
             box_budget: int = BOX_BUDGET) -> dict:
     """Prove every entry's upper ``targets[name][i][j]`` on every box: ``boxes`` = [(index, (qlo, qhi, plo,
-    phi))], in the order to try them.
+    phi))], in the order to try them; ``targets`` holds some or all of the four matrices (only those are proved).
 
     An entry that fails on a piece is first tried for a refutation: at the piece's centre z (when
     ``inside(z)``, the real box) the value is evaluated in arb and, if it provably exceeds the target, the
@@ -671,7 +671,8 @@ def reprove(ev: BoxEvaluator, boxes: list[tuple], targets: dict, inside=None, ma
     """
     t0 = time.perf_counter()
     n = ev.n
-    open_ = {(m, i, j) for m in MATRIX_BOUNDS for i in range(n) for j in range(n)}
+    # only the matrices given are targets (the margin's re-proof: the formulation's matrix alone)
+    open_ = {(m, i, j) for m in MATRIX_BOUNDS if m in targets for i in range(n) for j in range(n)}
     unproved: dict[tuple[str, int, int], int] = {}
     refuted: dict[tuple[str, int, int], tuple[int, list[float]]] = {}
     evaluations = bisected = 0
@@ -864,8 +865,9 @@ def _check_xi_gains(doc, r: _Report) -> dict:
     return holds
 
 
-def examine(doc) -> tuple[list[str], dict]:
-    """(failures, what was re-proved) of a loaded chain certificate."""
+def examine(doc, margin: bool = True) -> tuple[list[str], dict]:
+    """(failures, what was re-proved) of a loaded chain certificate; with ``margin``, also each
+    ``max_uncertainty.<f>.margin`` from its proof (:func:`_check_margins`, ``info["margin"]``)."""
     info: dict = {"boxes": 0, "evaluations": 0, "bisected": 0, "seconds": 0.0, "reproved": 0, "entries": 0}
     errors = schema_errors(doc)
     if errors:
@@ -897,25 +899,15 @@ def examine(doc) -> tuple[list[str], dict]:
     # coverage of the real box: the stored root (box.q × ±radius) encloses it (checked above), so it suffices
     # that the partition covers the stored root
     radius = np.asarray(doc["box"]["parameters"]["radius"], dtype=float)
-    root_lo = np.concatenate([np.asarray(doc["box"]["q"], dtype=float)[:, 0], -radius])
-    if doc["proof"]["partition"].get("mirror") is True:
-        # Own model: ChainArm.basis builds every Y_k from cos(θ_k − θ_l), θ_k − θ_l a sum of q's, so Y_k(−q) =
-        # Y_k(q) and all four matrices are even in q; with box.q = −box.q every q has its mirror image in
-        # q2 ≥ 0, and covering that half covers the box.
-        qs = np.asarray(doc["box"]["q"], dtype=float)
-        r.require(bool(np.array_equal(qs[:, 0], -qs[:, 1])), f"proof.partition.mirror needs a symmetric box.q, "
-                                                           f"got {doc['box']['q']}")
-        root_lo[0] = 0.0
-    root_hi = np.concatenate([np.asarray(doc["box"]["q"], dtype=float)[:, 1], radius])
+    root_lo, root_hi = _root(doc, radius, r)
     ok, why = covers(np.concatenate([q[..., 0], pi[..., 0]], axis=1), np.concatenate([q[..., 1], pi[..., 1]], axis=1),
                      root_lo, root_hi)
     r.require(ok, f"proof.partition does not cover the box: {why}")
     info["boxes"] = int(q.shape[0])
     if not ok:
         return r.failures, info
-    boxes = [(int(b), (q[b, :, 0].tolist(), q[b, :, 1].tolist(), pi[b, :, 0].tolist(), pi[b, :, 1].tolist()))
-             for b in _order(doc, q, pi, box_upper, targets)]
-    res = reprove(ev, boxes, targets, inside=lambda z: _in_real_box(z, q_real, half))
+    order = _order(doc, q, pi, box_upper, targets)
+    res = reprove(ev, _boxes(q, pi, order), targets, inside=lambda z: _in_real_box(z, q_real, half))
     for (name, i, j), (b, z) in sorted(res["refuted"].items()):
         r.require(False, f"bounds.{name}[{i}][{j}]: upper {targets[name][i][j]!r} is exceeded at {z} (in "
                          f"proof.partition box {b}, evaluated in arb): refuted")
@@ -926,7 +918,115 @@ def examine(doc) -> tuple[list[str], dict]:
     failed = len(res["unproved"]) + len(res["refuted"])
     info.update(evaluations=res["evaluations"], bisected=res["bisected"], seconds=round(res["seconds"], 3),
                 entries=4 * n * n, reproved=4 * n * n - failed)
+    if margin and not r.failures:
+        info["margin"] = _check_margins(doc, ev, q, pi, order, q_real, half, r)
     return r.failures, info
+
+
+def _root(doc, radius: np.ndarray, r: _Report) -> tuple[np.ndarray, np.ndarray]:
+    """The region the partition must cover: box.q × [−radius, radius] (q2 ≥ 0 only for a mirrored partition)."""
+    qs = np.asarray(doc["box"]["q"], dtype=float)
+    root_lo = np.concatenate([qs[:, 0], -radius])
+    if doc["proof"]["partition"].get("mirror") is True:
+        # Own model: ChainArm.basis builds every Y_k from cos(θ_k − θ_l), θ_k − θ_l a sum of q's, so Y_k(−q) =
+        # Y_k(q) and all four matrices are even in q (for every δπ, so at every scale of the box); with
+        # box.q = −box.q every q has its mirror image in q2 ≥ 0, and covering that half covers the box.
+        r.require(bool(np.array_equal(qs[:, 0], -qs[:, 1])), f"proof.partition.mirror needs a symmetric box.q, "
+                                                           f"got {doc['box']['q']}")
+        root_lo[0] = 0.0
+    return root_lo, np.concatenate([qs[:, 1], radius])
+
+
+def _boxes(q: np.ndarray, pi: np.ndarray, order) -> list[tuple]:
+    """The boxes in ``order`` as :func:`reprove` takes them."""
+    return [(int(b), (q[b, :, 0].tolist(), q[b, :, 1].tolist(), pi[b, :, 0].tolist(), pi[b, :, 1].tolist()))
+            for b in order]
+
+
+def _outward(v: np.ndarray, s: float, up: bool) -> np.ndarray:
+    """s·v rounded up (``up``) or down, entrywise, decided in exact rationals."""
+    out = v * s
+    fs = Fraction(s)
+    for idx in np.ndindex(out.shape):
+        exact, f = Fraction(float(v[idx])) * fs, Fraction(float(out[idx]))
+        if (f < exact) if up else (f > exact):
+            out[idx] = math.nextafter(float(out[idx]), math.inf if up else -math.inf)
+    return out
+
+
+def scale_endpoints(pi: np.ndarray, s: float, radius: np.ndarray) -> np.ndarray:
+    """The δπ endpoints ``pi`` (…, p, 2) scaled by s > 0 about the nominal (δπ = 0), for the scaled box.
+
+    Inside (−radius, radius) s·t is rounded to nearest, at ±radius and beyond outwards: a nondecreasing map of
+    every endpoint, applied alike to the boxes on both sides of a plane, so a binary partition of the root stays
+    one of the scaled root [down(−s·radius), up(s·radius)] ⊇ s·[−radius, radius] (still decided by
+    :func:`covers`, not assumed).
+    """
+    out = pi * s
+    for k, rk in enumerate(radius):
+        col = pi[..., k, :]
+        hi, lo = col >= rk, col <= -rk
+        if np.any(hi):
+            out[..., k, :][hi] = _outward(col[hi], s, True)
+        if np.any(lo):
+            out[..., k, :][lo] = _outward(col[lo], s, False)
+    return out
+
+
+def _check_margins(doc, ev: BoxEvaluator, q, pi, order, q_real, half, r: _Report) -> dict:
+    """``max_uncertainty.<f>.margin`` from its ``proof``: x exact for I − B̄(s) and τI − B̄(s), and every entry of
+    B̄(s) re-proved over the box scaled by s (the main partition's δπ boxes scaled, bisected further as needed).
+    Returns per formulation what was re-checked (``margin``, ``reproved`` of ``entries``, ``seconds``)."""
+    mu = doc.get("max_uncertainty")
+    out: dict = {}
+    if mu is None:
+        return out
+    n, tau = ev.n, doc["gains"]["tau"]
+    radius = np.asarray(doc["box"]["parameters"]["radius"], dtype=float)
+    for f in CHAIN_FORMULATIONS:
+        e, where = mu[f], f"max_uncertainty.{f}"
+        s, proof = e["margin"], e.get("proof")
+        if s is None or s == 0:
+            r.require(proof is None, f"{where}.proof: stored for a margin of {s!r} (nothing to prove)")
+            continue
+        if not r.require(s > 0 and proof is not None, f"{where}.margin = {s!r}: no proof stored (a margin > 0 "
+                                                        "needs proof.upper and proof.x)"):
+            continue
+        B, x, name = proof["upper"], proof["x"], SOUND_BOUND[f]
+        shape_ok = len(B) == n and all(len(row) == n for row in B) and len(x) == n
+        if not r.require(shape_ok, f"{where}.proof: expected a {n}x{n} upper and {n} entries of x"):
+            continue
+        if not r.require(all(v >= 0 for row in B for v in row), f"{where}.proof.upper: entries must be >= 0"):
+            continue
+        for t, label in ((1.0, "I - upper"), (tau, "tau I - upper")):
+            ok, why = check_m_certificate(shifted_identity_minus(B, t), x)
+            r.require(ok, f"{where}.proof.x: not a certificate of {label} (exact): {why}")
+        # the scaled box: q as before, δπ scaled by s; its real half-widths s·c_k·π_k, exactly
+        scaled = scale_endpoints(pi, s, radius)
+        root_lo, root_hi = _root(doc, radius, r)
+        p = len(radius)
+        root_lo[-p:] = scale_endpoints(-radius[:, None], s, radius)[:, 0]
+        root_hi[-p:] = scale_endpoints(radius[:, None], s, radius)[:, 0]
+        half_s = [h * Fraction(s) for h in half]
+        r.require(all(Fraction(float(a)) <= -h and Fraction(float(b)) >= h
+                      for a, b, h in zip(root_lo[-p:], root_hi[-p:], half_s, strict=True)),
+                  f"{where}: the scaled root does not contain the box scaled by {s!r}")
+        ok, why = covers(np.concatenate([q[..., 0], scaled[..., 0]], axis=1),
+                         np.concatenate([q[..., 1], scaled[..., 1]], axis=1), root_lo, root_hi)
+        if not r.require(ok, f"{where}: the scaled proof.partition does not cover the box scaled by {s!r}: {why}"):
+            continue
+        res = reprove(ev, _boxes(q, scaled, order), {name: B}, inside=lambda z, h=half_s: _in_real_box(z, q_real, h))
+        for (_, i, j), (b, z) in sorted(res["refuted"].items()):
+            r.require(False, f"{where}.proof.upper[{i}][{j}]: {B[i][j]!r} is exceeded at {z} in the box scaled by "
+                             f"{s!r} (scaled proof.partition box {b}, evaluated in arb): refuted")
+        for (_, i, j), b in sorted(res["unproved"].items()):
+            r.require(False, f"{where}.proof.upper[{i}][{j}]: {B[i][j]!r} not re-proved over the box scaled by "
+                             f"{s!r} on scaled proof.partition box {b} (bisected to depth {MAX_DEPTH} or "
+                             f"{BOX_BUDGET} pieces)")
+        failed = len(res["unproved"]) + len(res["refuted"])
+        out[f] = {"margin": s, "entries": n * n, "reproved": n * n - failed, "evaluations": res["evaluations"],
+                  "bisected": res["bisected"], "seconds": round(res["seconds"], 3)}
+    return out
 
 
 def summary(info: dict) -> str:

@@ -9,6 +9,11 @@ scale s runs the n-link engine on the box with every radius multiplied by s (rou
 * ``refuted`` when even the attained values (the lower bounds, at witnesses inside the box) give no M-matrix;
 * ``undecided`` otherwise (bounds too loose within the budget).
 
+A certified margin carries its proof (``proof``): the upper B̄(s) of the formulation's matrix at the certified
+scale s and a vector x > 0 with (τI − B̄(s))x ≥ 1, checked exactly (then (I − B̄(s))x ≥ 1 too, as τ ≤ 1).
+``verify.check`` re-proves B̄(s) over the scaled box from the main partition and re-checks x exactly; the
+probe's own partition is not stored (a certificate stays one partition large).
+
 The search brackets the margin between a certified scale and a scale that is refuted or undecided and bisects to
 ``tol``; the result says which, so an upper end that is only undecided is never printed as the margin.
 """
@@ -23,12 +28,22 @@ import numpy as np
 from .spec import Spec
 from .xi import SOUND_BOUND, safe_tau
 
-__all__ = ["probe", "scaling_margin"]
+__all__ = ["probe", "probe_with_proof", "scaling_margin"]
 
 
 def probe(spec: Spec, formulation: str, scale: float) -> str:
     """``certified``, ``refuted`` or ``undecided`` for the box scaled by ``scale`` (see the module docstring)."""
+    return probe_with_proof(spec, formulation, scale)[0]
+
+
+def probe_with_proof(spec: Spec, formulation: str, scale: float) -> tuple[str, dict | None]:
+    """(outcome, proof) at ``scale``: proof = {``upper``: B̄ n×n, ``x``: n floats} when certified, else None.
+
+    x is the LP certificate of τI − B̄ (:func:`verify.xi.m_matrix`, re-checked exactly there); with no such x
+    the probe is ``undecided``: a certified scale must carry what proves it.
+    """
     from .bnb import bound_spec, is_m_matrix_bound  # the engine; imported here so that the module stays light
+    from .xi import m_matrix
 
     _is_m = is_m_matrix_bound
     name, tau = SOUND_BOUND[formulation], safe_tau(spec)
@@ -36,11 +51,14 @@ def probe(spec: Spec, formulation: str, scale: float) -> str:
                         decide=(name, tau))
     upper = result.bounds[name].upper
     if _is_m(upper, 1.0) and _is_m(upper, tau):
-        return "certified"
+        cert = m_matrix(upper, tau)
+        if cert["holds"] is True:
+            return "certified", {"upper": np.asarray(upper, dtype=float).tolist(), "x": list(cert["x"])}
+        return "undecided", None
     lower = result.bounds[name].lower
     if np.all(np.isfinite(lower)) and not (_is_m(lower, 1.0) and _is_m(lower, tau)):
-        return "refuted"  # the attained sup of the formulation's B already fails: so does every sound bound above it
-    return "undecided"
+        return "refuted", None  # the attained sup of B already fails: so does every sound bound above it
+    return "undecided", None
 
 
 def _largest_scale(spec: Spec) -> float:
@@ -60,7 +78,8 @@ def scaling_margin(spec: Spec, formulation: str = "product", tol: float = 0.05,
     dict
         ``margin`` (the largest scale proved certified; 0 when even a tiny box is not), ``above`` (the smallest
         scale probed that is not certified), ``above_status`` (``refuted`` or ``undecided``: only a refuted upper
-        end makes the margin exact to ``tol``), ``probes`` (scale -> outcome), ``tol``.
+        end makes the margin exact to ``tol``), ``probes`` (scale -> outcome), ``tol``, and when the margin is
+        > 0 ``proof`` (:func:`probe_with_proof` at the margin: B̄ and x).
     """
     say = progress or (lambda _m: None)
     s_max = _largest_scale(spec)
@@ -68,10 +87,13 @@ def scaling_margin(spec: Spec, formulation: str = "product", tol: float = 0.05,
         return {"margin": None, "above": None, "above_status": "no uncertain inertial parameter", "probes": {},
                 "tol": tol}
     probes: dict[str, str] = {}
+    proofs: dict[float, dict] = {}
 
     def outcome(s: float) -> str:
         say(f"margin ({formulation}): scale {s:.4g}")
-        probes[repr(s)] = probe(spec, formulation, s)
+        probes[repr(s)], proof = probe_with_proof(spec, formulation, s)
+        if proof is not None:
+            proofs[s] = proof
         return probes[repr(s)]
 
     lo, hi, hi_status = 0.0, s_max * (1 - 1e-9), None
@@ -89,4 +111,7 @@ def scaling_margin(spec: Spec, formulation: str = "product", tol: float = 0.05,
             s = (lo + hi) / 2
         if hi_status is not None and hi - lo <= tol:
             break
-    return {"margin": lo, "above": hi, "above_status": hi_status, "probes": probes, "tol": tol}
+    out = {"margin": lo, "above": hi, "above_status": hi_status, "probes": probes, "tol": tol}
+    if lo > 0:
+        out["proof"] = proofs[lo]
+    return out
