@@ -646,12 +646,17 @@ def _chain_answer(path: str, doc: dict, again: bool) -> tuple[dict, int]:
     checked = ["schema", "hash", "box", "partition covers the box (exact)",
                f"upper bounds re-proved in arb on {info['boxes']} boxes ({info['bisected']} bisected further)",
                "witnesses (arb)", "exact xi algebra", "gains", "verdict"]
-    not_checked = ["max_uncertainty (the engine's margins at other scales of the box)"]
+    not_checked = []
+    if info.get("margin"):
+        checked.append("max_uncertainty.margin: its upper re-proved over the scaled box, x exact")
+        not_checked.append("max_uncertainty above and probes (the engine's answers above the margin)")
+    elif "max_uncertainty" in doc:
+        not_checked.append("max_uncertainty (no margin > 0 stored)")
     if again:
         checked.append("bounds re-derived (the producer's engine)")
     line = (f"valid: {path}: verdict {doc['verdict']}, sha256 {doc['sha256'][:16]}...; checked: hash, box, exact "
             f"xi algebra, witnesses (arb); {checkchain.summary(info)}"
-            + ("; bounds re-derived" if again else "") + "; max_uncertainty not re-checked")
+            + ("; bounds re-derived" if again else "") + f"; {checkchain.margin_summary(info)}")
     answer = _answer("valid", path, [], doc, line, checked, not_checked)
     answer["reproof"] = info
     return answer, 0

@@ -26,9 +26,15 @@ sup_box |F| ≤ upper on every box, nothing more; the producer's per-box enclosu
 independent method needs to be away from the maximiser, and requiring the checker to match each of them
 would make it repeat the producer's method. The stored box uppers are still checked to be ≤ the certificate's.
 
-Not checked: ``max_uncertainty`` (margins are the engine's answers at other scales of the box; ``--rederive``
-re-runs the engine at scale 1 only) and ``proof.partition.rho`` (not needed: the enclosures here prove
-invertibility themselves).
+* ``max_uncertainty.<f>.margin`` (:func:`_check_margins`): a margin s > 0 carries ``proof`` = the upper B̄(s) of
+  the formulation's matrix (``delta_G_M_o`` for product, ``abs_delta_G_abs_M_o`` for separated) over the box
+  with every δπ radius scaled by s, and x; x > 0 with (I − B̄)x ≥ 1 and (τI − B̄)x ≥ 1 is checked exactly, the
+  main partition's δπ boxes scaled by s are shown to cover the scaled box (:func:`covers`) and every entry of
+  B̄(s) is re-proved on them as above (the checker bisecting where the scaled boxes are too coarse).
+
+Not checked: ``max_uncertainty.<f>.above`` and ``probes`` (the engine's answers above the margin: refuted or
+undecided; only the margin is a certified claim) and ``proof.partition.rho`` (not needed: the enclosures here
+prove invertibility themselves).
 """
 
 from __future__ import annotations
@@ -58,7 +64,7 @@ from .checkloewner import loewner_uppers
 from .exact import check_m_certificate, exact_inverse, m_matrix_test, shifted_identity_minus
 from .schema import schema_errors
 
-__all__ = ["BoxEvaluator", "covers", "examine", "reprove", "scale_endpoints", "summary"]
+__all__ = ["BoxEvaluator", "covers", "examine", "reprove", "margin_summary", "scale_endpoints", "summary"]
 
 PRECISION_BITS = 96
 CHAIN_FORMULATIONS = ("separated", "product")
@@ -744,7 +750,7 @@ def _order(doc, q, pi, box_upper, targets) -> np.ndarray:
     lo = np.concatenate([q[..., 0], pi[..., 0]], axis=1)
     hi = np.concatenate([q[..., 1], pi[..., 1]], axis=1)
     prio = np.zeros(q.shape[0])
-    for name in MATRIX_BOUNDS:
+    for name in (m for m in MATRIX_BOUNDS if m in targets):
         t = np.asarray(targets[name], dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(t > 0, box_upper[name] / np.where(t > 0, t, 1.0), 0.0)
@@ -919,7 +925,7 @@ def examine(doc, margin: bool = True) -> tuple[list[str], dict]:
     info.update(evaluations=res["evaluations"], bisected=res["bisected"], seconds=round(res["seconds"], 3),
                 entries=4 * n * n, reproved=4 * n * n - failed)
     if margin and not r.failures:
-        info["margin"] = _check_margins(doc, ev, q, pi, order, q_real, half, r)
+        info["margin"] = _check_margins(doc, ev, q, pi, box_upper, q_real, half, r)
     return r.failures, info
 
 
@@ -973,14 +979,15 @@ def scale_endpoints(pi: np.ndarray, s: float, radius: np.ndarray) -> np.ndarray:
     return out
 
 
-def _check_margins(doc, ev: BoxEvaluator, q, pi, order, q_real, half, r: _Report) -> dict:
+def _check_margins(doc, ev: BoxEvaluator, q, pi, box_upper, q_real, half, r: _Report) -> dict | None:
     """``max_uncertainty.<f>.margin`` from its ``proof``: x exact for I − B̄(s) and τI − B̄(s), and every entry of
     B̄(s) re-proved over the box scaled by s (the main partition's δπ boxes scaled, bisected further as needed).
-    Returns per formulation what was re-checked (``margin``, ``reproved`` of ``entries``, ``seconds``)."""
+    Returns per formulation what was re-checked (``margin``, ``reproved`` of ``entries``, ``seconds``); None when
+    the certificate has no ``max_uncertainty``."""
     mu = doc.get("max_uncertainty")
-    out: dict = {}
     if mu is None:
-        return out
+        return None
+    out: dict = {}
     n, tau = ev.n, doc["gains"]["tau"]
     radius = np.asarray(doc["box"]["parameters"]["radius"], dtype=float)
     for f in CHAIN_FORMULATIONS:
@@ -998,9 +1005,12 @@ def _check_margins(doc, ev: BoxEvaluator, q, pi, order, q_real, half, r: _Report
             continue
         if not r.require(all(v >= 0 for row in B for v in row), f"{where}.proof.upper: entries must be >= 0"):
             continue
+        x_ok = True
         for t, label in ((1.0, "I - upper"), (tau, "tau I - upper")):
             ok, why = check_m_certificate(shifted_identity_minus(B, t), x)
-            r.require(ok, f"{where}.proof.x: not a certificate of {label} (exact): {why}")
+            x_ok = r.require(ok, f"{where}.proof.x: not a certificate of {label} (exact): {why}") and x_ok
+        if not x_ok:
+            continue  # the claim already fails: re-proving its upper would decide nothing
         # the scaled box: q as before, δπ scaled by s; its real half-widths s·c_k·π_k, exactly
         scaled = scale_endpoints(pi, s, radius)
         root_lo, root_hi = _root(doc, radius, r)
@@ -1015,6 +1025,8 @@ def _check_margins(doc, ev: BoxEvaluator, q, pi, order, q_real, half, r: _Report
                          np.concatenate([q[..., 1], scaled[..., 1]], axis=1), root_lo, root_hi)
         if not r.require(ok, f"{where}: the scaled proof.partition does not cover the box scaled by {s!r}: {why}"):
             continue
+        # the main partition's box uppers at scale 1 place the maximiser in q: those boxes first (only the order)
+        order = _order(doc, q, pi, {name: box_upper[name]}, {name: B})
         res = reprove(ev, _boxes(q, scaled, order), {name: B}, inside=lambda z, h=half_s: _in_real_box(z, q_real, h))
         for (_, i, j), (b, z) in sorted(res["refuted"].items()):
             r.require(False, f"{where}.proof.upper[{i}][{j}]: {B[i][j]!r} is exceeded at {z} in the box scaled by "
@@ -1034,6 +1046,20 @@ def summary(info: dict) -> str:
     return (f"{info['reproved']} of {info['entries']} upper bounds re-proved in arb on {info['boxes']} partition "
             f"boxes covering the box (exact binary-partition check); {info['bisected']} boxes bisected further by "
             f"the checker ({info['evaluations']} enclosures, {info['seconds']:.1f} s)")
+
+
+def margin_summary(info: dict) -> str:
+    """What the margin re-check did, for the ``valid`` line (``info`` from :func:`examine`)."""
+    if "margin" not in info:
+        return "max_uncertainty.margin not re-checked (use --margin)"
+    m = info["margin"]
+    if m is None:
+        return "max_uncertainty: none stored"
+    if not m:
+        return "max_uncertainty.margin: no margin > 0 stored"
+    parts = [f"{f} {e['margin']!r} ({e['reproved']} of {e['entries']} entries of its upper re-proved in arb over "
+             f"the scaled box, {e['bisected']} boxes bisected, {e['seconds']:.1f} s)" for f, e in m.items()]
+    return "max_uncertainty.margin re-checked (x exact): " + ", ".join(parts)
 
 
 def rederive(doc) -> list[str]:
