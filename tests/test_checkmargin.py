@@ -41,7 +41,7 @@ def margin_failures(d, f):
     other = next(g for g in SOUND_BOUND if g != f)
     d["max_uncertainty"][other]["margin"] = 0.0
     del d["max_uncertainty"][other]["proof"]
-    failures, _ = checkchain.examine(resealed(d))
+    failures, _ = checkchain.examine(resealed(d), margin=True)
     return [m for m in failures if m.startswith(f"max_uncertainty.{f}")], failures
 
 
@@ -53,13 +53,24 @@ def test_certificate_carries_a_proof_and_the_checker_re_proves_it(doc, tmp_path,
         assert len(e["proof"]["upper"]) == 2 and len(e["proof"]["x"]) == 2
     path = tmp_path / "cert.json"
     path.write_text(json.dumps(doc))
-    assert check.main([str(path), "--json"]) == 0
+    assert check.main([str(path), "--json", "--margin"]) == 0
     answer = json.loads(capsys.readouterr().out)
     assert answer["status"] == "valid" and answer["failures"] == []
     margins = answer["reproof"]["margin"]
     assert set(margins) == set(SOUND_BOUND)
     assert all(m["reproved"] == m["entries"] == 4 for m in margins.values())
     assert "max_uncertainty.margin re-checked (x exact): separated" in answer["line"]
+    assert any(c.startswith("max_uncertainty.margin:") for c in answer["checked"])
+
+
+def test_margin_is_opt_in_and_says_so(doc, tmp_path, capsys):
+    path = tmp_path / "cert.json"
+    path.write_text(json.dumps(doc))
+    assert check.main([str(path), "--json"]) == 0
+    answer = json.loads(capsys.readouterr().out)
+    assert "margin" not in answer["reproof"]
+    assert answer["line"].endswith("max_uncertainty.margin not re-checked (use --margin)")
+    assert "max_uncertainty.margin (use --margin)" in answer["not_checked"]
 
 
 def test_proof_upper_is_above_the_values_attained_in_the_scaled_box(doc):
@@ -117,7 +128,7 @@ def test_margin_without_proof_and_proof_without_margin_are_rejected(doc):
     d = copy.deepcopy(doc)
     del d["max_uncertainty"]["product"]["proof"]
     d["max_uncertainty"]["separated"]["margin"] = 0.0
-    failures, _ = checkchain.examine(resealed(d))
+    failures, _ = checkchain.examine(resealed(d), margin=True)
     assert any(m.startswith("max_uncertainty.product.margin =") and "no proof stored" in m for m in failures)
     assert any(m.startswith("max_uncertainty.separated.proof: stored for a margin of 0.0") for m in failures)
 

@@ -602,7 +602,7 @@ def _answer(status: str, path: str, failures=(), doc=None, line: str = "", check
             "verdict": doc.get("verdict") if isinstance(doc, dict) else None}
 
 
-_HELP = """python -m verify.check CERT.json [--rederive]: re-verify a certificate from its own numbers.
+_HELP = """python -m verify.check CERT.json [--rederive] [--margin]: re-verify a certificate from its own numbers.
 
 Checks, without CasADi or cvxpy: the schema; the sha256 and spec_sha256 hashes; the box; every stored bound
 against its witness, evaluated rigorously in ball arithmetic (python-flint arb) from an independent closed-form
@@ -610,6 +610,9 @@ model; xi = I - B and tau*I - B of each formulation, their M-matrix certificates
 exact rationals; tau; the gains; the verdict; and a refutation grid over the box (no stored upper bound may be
 exceeded). What the stored numbers cannot prove is that each upper bound holds at every point of the box:
 --rederive recomputes the sound bounds (imports CasADi) and requires the stored ones to be at least as large.
+
+--margin (n-link certificates) also re-proves each max_uncertainty.<f>.margin from the proof it carries:
+the formulation's upper over the box scaled by the margin, from the stored partition scaled, and its x exactly.
 
 --json prints one JSON object (status, failures, checked, not_checked, sha256, verdict, line) instead.
 
@@ -625,16 +628,20 @@ def _parser():
     parser.add_argument("--rederive", action="store_true",
                         help="also recompute the sound bounds (CasADi) and require the stored ones to cover them")
     parser.add_argument("--json", action="store_true", help="print the answer as one JSON object")
+    # opt-in: on arm3 it re-proves two more matrices over 9000 boxes each (measured in the README)
+    parser.add_argument("--margin", action="store_true",
+                        help="n-link certificates: also re-prove each max_uncertainty.<f>.margin from its proof")
     return parser
 
 
-def _chain_answer(path: str, doc: dict, again: bool) -> tuple[dict, int]:
-    """The answer for an n-link certificate: re-proved from its partition by :mod:`verify.checkchain`."""
+def _chain_answer(path: str, doc: dict, again: bool, margin: bool = False) -> tuple[dict, int]:
+    """The answer for an n-link certificate: re-proved from its partition by :mod:`verify.checkchain` (with
+    ``margin``, also each ``max_uncertainty.<f>.margin`` from its proof)."""
     from . import checkchain  # the chain re-proof (imports this module's helpers)
 
     info: dict = {}
     try:
-        failures, info = checkchain.examine(doc)
+        failures, info = checkchain.examine(doc, margin=margin)
         if not failures and again:
             failures = checkchain.rederive(doc)
     except (KeyError, TypeError, ValueError, IndexError, ZeroDivisionError, OverflowError, RecursionError) as exc:
@@ -651,7 +658,8 @@ def _chain_answer(path: str, doc: dict, again: bool) -> tuple[dict, int]:
         checked.append("max_uncertainty.margin: its upper re-proved over the scaled box, x exact")
         not_checked.append("max_uncertainty above and probes (the engine's answers above the margin)")
     elif "max_uncertainty" in doc:
-        not_checked.append("max_uncertainty (no margin > 0 stored)")
+        not_checked.append("max_uncertainty.margin (use --margin)" if "margin" not in info
+                           else "max_uncertainty (no margin > 0 stored)")
     if again:
         checked.append("bounds re-derived (the producer's engine)")
     line = (f"valid: {path}: verdict {doc['verdict']}, sha256 {doc['sha256'][:16]}...; checked: hash, box, exact "
@@ -663,7 +671,8 @@ def _chain_answer(path: str, doc: dict, again: bool) -> tuple[dict, int]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """CLI: ``python -m verify.check CERT.json [--rederive] [--json]``; exit 0 valid, 1 invalid, 2 unreadable."""
+    """CLI: ``python -m verify.check CERT.json [--rederive] [--margin] [--json]``; exit 0 valid, 1 invalid,
+    2 unreadable."""
     args = _parser().parse_args(argv)
     path, as_json, again = args.cert, args.json, args.rederive
 
@@ -685,7 +694,7 @@ def main(argv: list[str] | None = None) -> int:
         reason = str(exc)
         return say(_answer("unreadable", path, [reason], line=f"unreadable: {reason}"), 2)
     if isinstance(doc, dict) and doc.get("model") == "chain":
-        return say(*_chain_answer(path, doc, again))
+        return say(*_chain_answer(path, doc, again, args.margin))
     counts = None
     try:
         failures, counts = examine(doc)

@@ -871,7 +871,7 @@ def _check_xi_gains(doc, r: _Report) -> dict:
     return holds
 
 
-def examine(doc, margin: bool = True) -> tuple[list[str], dict]:
+def examine(doc, margin: bool = False) -> tuple[list[str], dict]:
     """(failures, what was re-proved) of a loaded chain certificate; with ``margin``, also each
     ``max_uncertainty.<f>.margin`` from its proof (:func:`_check_margins`, ``info["margin"]``)."""
     info: dict = {"boxes": 0, "evaluations": 0, "bisected": 0, "seconds": 0.0, "reproved": 0, "entries": 0}
