@@ -591,9 +591,10 @@ def _sandwich(P, G, Y, dY, dMo, dq, dpi, n: int, iterations: int = 40, derivativ
 
 
 def _failing(up, targets, n: int, entries=None) -> list[tuple[str, int, int]]:
-    """The entries (of ``entries``, default all) whose upper is not proved ≤ the target."""
+    """The entries (of ``entries``, default all of the matrices in ``targets``) whose upper is not proved ≤ the
+    target."""
     if entries is None:
-        entries = [(name, i, j) for name in MATRIX_BOUNDS for i in range(n) for j in range(n)]
+        entries = [(name, i, j) for name in MATRIX_BOUNDS if name in targets for i in range(n) for j in range(n)]
     return [(name, i, j) for name, i, j in entries if not up[name][i][j] <= arb(targets[name][i][j])]
 
 
@@ -1018,6 +1019,10 @@ def _check_margins(doc, ev: BoxEvaluator, q, pi, box_upper, q_real, half, r: _Re
         root_lo[-p:] = scale_endpoints(-radius[:, None], s, radius)[:, 0]
         root_hi[-p:] = scale_endpoints(radius[:, None], s, radius)[:, 0]
         half_s = [h * Fraction(s) for h in half]
+        # a physical box: no mass or inertia below zero (the payload may reach it), as the producer's search keeps
+        nominal = doc["box"]["parameters"]["nominal"]
+        r.require(all(h <= Fraction(v) for h, v in zip(half_s, nominal, strict=True)),
+                  f"{where}.margin = {s!r}: the scaled box takes a mass or inertia below zero")
         r.require(all(Fraction(float(a)) <= -h and Fraction(float(b)) >= h
                       for a, b, h in zip(root_lo[-p:], root_hi[-p:], half_s, strict=True)),
                   f"{where}: the scaled root does not contain the box scaled by {s!r}")
