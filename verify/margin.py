@@ -9,8 +9,9 @@ scale s runs the n-link engine on the box with every radius multiplied by s (rou
 * ``refuted`` when even the attained values (the lower bounds, at witnesses inside the box) give no M-matrix;
 * ``undecided`` otherwise (bounds too loose within the budget).
 
-A certified margin carries its proof (``proof``): the upper B̄(s) of the formulation's matrix at the certified
-scale s and a vector x > 0 with (τI − B̄(s))x ≥ 1, checked exactly (then (I − B̄(s))x ≥ 1 too, as τ ≤ 1).
+A certified margin carries its proof (``proof``): an upper B̄(s) of the formulation's matrix at the certified
+scale s (the probe's, loosened by half its room to the M-matrix limit, :func:`_loosened`) and a vector x > 0
+with (τI − B̄(s))x ≥ 1, checked exactly (then (I − B̄(s))x ≥ 1 too, as τ ≤ 1).
 ``verify.check`` re-proves B̄(s) over the scaled box from the main partition and re-checks x exactly; the
 probe's own partition is not stored (a certificate stays one partition large).
 
@@ -51,14 +52,33 @@ def probe_with_proof(spec: Spec, formulation: str, scale: float) -> tuple[str, d
                         decide=(name, tau))
     upper = result.bounds[name].upper
     if _is_m(upper, 1.0) and _is_m(upper, tau):
-        cert = m_matrix(upper, tau)
+        stored = _loosened(np.asarray(upper, dtype=float), tau)
+        cert = m_matrix(stored, tau)
         if cert["holds"] is True:
-            return "certified", {"upper": np.asarray(upper, dtype=float).tolist(), "x": list(cert["x"])}
+            return "certified", {"upper": stored.tolist(), "x": list(cert["x"])}
         return "undecided", None
     lower = result.bounds[name].lower
     if np.all(np.isfinite(lower)) and not (_is_m(lower, 1.0) and _is_m(lower, tau)):
         return "refuted", None  # the attained sup of B already fails: so does every sound bound above it
     return "undecided", None
+
+
+def _loosened(B: np.ndarray, tau: float, share: float = 0.5) -> np.ndarray:
+    """B·(1 + share·(τ/ρ(B) − 1)) rounded up: still an upper (≥ B), and τI − it still an M-matrix (exact test).
+
+    The probe stops as soon as it decides, so B is proved by the probe's own partition; the checker re-proves the
+    stored upper from the main partition scaled, with its own enclosures, and a little room is what lets it (arm3
+    at s = 1.44: with B itself two entries were not re-proved within its bisection budget; with B·1.0027 the
+    two boxes concerned took 50 enclosures). Falls back to B where the loosened matrix does not pass.
+    """
+    from .bnb import is_m_matrix_bound
+
+    rho = float(np.max(np.abs(np.linalg.eigvals(B)))) if B.size else 0.0
+    if not rho > 0:
+        return B
+    out = np.nextafter(B * (1 + share * (tau / rho - 1)), np.inf)
+    ok = bool(np.all(out >= B)) and is_m_matrix_bound(out, 1.0) and is_m_matrix_bound(out, tau)
+    return out if ok else B
 
 
 def _largest_scale(spec: Spec) -> float:
