@@ -95,6 +95,7 @@ class BoxEvaluator:
         self.pi0 = [arm.nominal[k] for k in kept]
         # (boxes tried, proved) in :meth:`uppers` by the plain evaluation, and by the direct and mean-value forms
         self.plain_record = self.full_record = (0, 0)
+        self.thorough = False  # True: no cost-saving skips of forms (reprove's second pass on a failing box)
 
     def _basis(self, q, derivatives=False):
         Y, dY = self.arm.basis(q, derivatives)
@@ -209,7 +210,7 @@ class BoxEvaluator:
         # the plain ball evaluation first: cheap, and enough on most boxes of a short arm; where it keeps failing
         # (arm3: on every box of its partition) it is skipped, which only changes the cost (the plain form with
         # the mean-value G below is still tried)
-        if targets is None or tried < 16 or 4 * proved >= tried:
+        if targets is None or tried < 16 or 4 * proved >= tried or self.thorough:
             try:
                 plain = _uppers_of(self.point(Q, P), n)
             except ZeroDivisionError:
@@ -259,8 +260,10 @@ class BoxEvaluator:
         if q_only and failing:
             q_only = all(pt[m][i][j] + (up[m][i][j] - pt[m][i][j]) * arb(0.25) <= arb(targets[m][i][j])
                          for m, i, j in failing)
+            # below 1e-4 rad what is left is the point term's own slack at some q of the piece, not the spread in q
+            q_only = q_only and max(float(b.rad()) for b in Q) > 1e-4
         tried, proved = self.full_record
-        if up is not None and q_only and tried >= 16 and 4 * proved < tried:
+        if not self.thorough and up is not None and q_only and tried >= 16 and 4 * proved < tried:
             # the direct and mean-value forms below keep failing where the sandwich does (arm3: on every box):
             # skipped, which only changes the cost; the box is split in q, its widest variable relative to π
             return up, [float(b.rad()) / np.pi for b in Q] + [0.0] * len(P)
@@ -686,56 +689,67 @@ def reprove(ev: BoxEvaluator, boxes: list[tuple], targets: dict, inside=None, ma
     for b, box in boxes:
         if not open_:
             break
-        stack = [(box, None, 0)]
-        used, split = 0, False
-        while stack:
-            # entries: those still failing on the parent piece (the others are proved on all of it)
-            (qlo, qhi, plo, phi), entries, depth = stack.pop()
-            live = sorted(open_) if entries is None else [e for e in entries if e in open_]
-            if not live:
-                continue
-            res = ev.uppers(qlo, qhi, plo, phi, targets, live)
-            used += 1
-            if res is None:
-                failed, score = live, None
-            else:
-                up, score = res
-                failed = _failing(up, targets, n, live)
-            if not failed:
-                continue
-            z = _centre([*qlo, *plo], [*qhi, *phi])
-            if inside is not None and inside(z):
-                d = len(qlo)
-                try:
-                    vals = ev.point([arb(v) for v in z[:d]], [arb(v) for v in z[d:]])
-                except ZeroDivisionError:
-                    vals = None
-                for e in failed if vals is not None else ():
-                    name, i, j = e
-                    if abs(vals[name][i, j]) > arb(targets[name][i][j]):
-                        refuted[e] = (b, z)
-                        open_.discard(e)
-                failed = [e for e in failed if e in open_]
+        split, retry = False, set()
+        # first with the evaluator's cost-saving skips; entries that still fail get one thorough pass on this box
+        # (every form, no skip: a skip learnt on other boxes left arm3 margin entries unproved near their limit)
+        for thorough in (False, True):
+            if thorough and not retry:
+                break
+            ev.thorough = thorough
+            stack = [(box, sorted(retry) if thorough else None, 0)]
+            used, retry = 0, set()
+            while stack:
+                # entries: those still failing on the parent piece (the others are proved on all of it)
+                (qlo, qhi, plo, phi), entries, depth = stack.pop()
+                live = sorted(open_) if entries is None else [e for e in entries if e in open_]
+                if not live:
+                    continue
+                res = ev.uppers(qlo, qhi, plo, phi, targets, live)
+                used += 1
+                if res is None:
+                    failed, score = live, None
+                else:
+                    up, score = res
+                    failed = _failing(up, targets, n, live)
                 if not failed:
                     continue
-            lo_all, hi_all = [*qlo, *plo], [*qhi, *phi]
-            if score is None or not any(s > 0 for s in score):
-                score = [(h - a) / np.pi for a, h in zip(qlo, qhi, strict=True)] + [0.0] * len(plo)
-            v = int(np.argmax(score))
-            cut = lo_all[v] + 0.5 * (hi_all[v] - lo_all[v])
-            # no float strictly inside (cannot split further), or the bisection's bounds are reached
-            if depth >= max_depth or used + 2 > box_budget or not lo_all[v] < cut < hi_all[v]:
-                for e in failed:
-                    unproved[e] = b
-                    open_.discard(e)
-                continue
-            split = True
-            a_hi, b_lo = list(hi_all), list(lo_all)
-            a_hi[v], b_lo[v] = cut, cut
-            d = len(qlo)
-            stack.append(((lo_all[:d], a_hi[:d], lo_all[d:], a_hi[d:]), failed, depth + 1))
-            stack.append(((b_lo[:d], hi_all[:d], b_lo[d:], hi_all[d:]), failed, depth + 1))
-        evaluations += used
+                z = _centre([*qlo, *plo], [*qhi, *phi])
+                if inside is not None and inside(z):
+                    d = len(qlo)
+                    try:
+                        vals = ev.point([arb(v) for v in z[:d]], [arb(v) for v in z[d:]])
+                    except ZeroDivisionError:
+                        vals = None
+                    for e in failed if vals is not None else ():
+                        name, i, j = e
+                        if abs(vals[name][i, j]) > arb(targets[name][i][j]):
+                            refuted[e] = (b, z)
+                            open_.discard(e)
+                    failed = [e for e in failed if e in open_]
+                    if not failed:
+                        continue
+                lo_all, hi_all = [*qlo, *plo], [*qhi, *phi]
+                if score is None or not any(s > 0 for s in score):
+                    score = [(h - a) / np.pi for a, h in zip(qlo, qhi, strict=True)] + [0.0] * len(plo)
+                v = int(np.argmax(score))
+                cut = lo_all[v] + 0.5 * (hi_all[v] - lo_all[v])
+                # no float strictly inside (cannot split further), or the bisection's bounds are reached
+                if depth >= max_depth or used + 2 > box_budget or not lo_all[v] < cut < hi_all[v]:
+                    for e in failed:
+                        if thorough:
+                            unproved[e] = b
+                            open_.discard(e)
+                        else:
+                            retry.add(e)
+                    continue
+                split = True
+                a_hi, b_lo = list(hi_all), list(lo_all)
+                a_hi[v], b_lo[v] = cut, cut
+                d = len(qlo)
+                stack.append(((lo_all[:d], a_hi[:d], lo_all[d:], a_hi[d:]), failed, depth + 1))
+                stack.append(((b_lo[:d], hi_all[:d], b_lo[d:], hi_all[d:]), failed, depth + 1))
+            evaluations += used
+        ev.thorough = False
         bisected += split
     return {"unproved": unproved, "refuted": refuted, "evaluations": evaluations, "bisected": bisected,
             "seconds": time.perf_counter() - t0}
@@ -1032,7 +1046,10 @@ def _check_margins(doc, ev: BoxEvaluator, q, pi, box_upper, q_real, half, r: _Re
             continue
         # the main partition's box uppers at scale 1 place the maximiser in q: those boxes first (only the order)
         order = _order(doc, q, pi, {name: box_upper[name]}, {name: B})
-        res = reprove(ev, _boxes(q, scaled, order), {name: B}, inside=lambda z, h=half_s: _in_real_box(z, q_real, h))
+        # a fresh evaluator: the main re-proof's record of which forms keep failing (it skips them) is about other
+        # boxes and other targets; carried over, it left two entries of arm3's product margin unproved
+        res = reprove(BoxEvaluator(ev.arm, ev.kept), _boxes(q, scaled, order), {name: B},
+                      inside=lambda z, h=half_s: _in_real_box(z, q_real, h))
         for (_, i, j), (b, z) in sorted(res["refuted"].items()):
             r.require(False, f"{where}.proof.upper[{i}][{j}]: {B[i][j]!r} is exceeded at {z} in the box scaled by "
                              f"{s!r} (scaled proof.partition box {b}, evaluated in arb): refuted")
