@@ -171,8 +171,6 @@ class ChainArm:
                 dY[v].append(dG[v])
                 for u in range(len(d2Y)):
                     d2Y[u][v].append(d2G[u][v])
-        if not derivatives and not second:
-            dY = []
         return (Y, dY, d2Y) if second else (Y, dY)
 
     def mass_matrix(self, q, pi=None) -> arb_mat:

@@ -177,17 +177,17 @@ class BoxEvaluator:
         if loew is not None and targets is not None and not _failing(loew, targets, n, entries):
             return loew
         try:
-            plain = _uppers_of(self.point(q, dpi), n)
+            vals = self.point(q, dpi, Y)
         except ZeroDivisionError:
             return loew
-        if loew is None:
-            return plain
-        return _merge(loew, plain, _abs_mat(_sum(self.pi0, Y, n), n), n)
+        plain = _uppers_of(vals, n)
+        return plain if loew is None else _merge(loew, plain, _abs_mat(vals["M_o"], n), n)
 
-    def point(self, q, dpi) -> dict[str, arb_mat]:
-        """All four matrices and Mo at one point (or directly over balls) q_2..q_n, δπ."""
+    def point(self, q, dpi, Y=None) -> dict[str, arb_mat]:
+        """All four matrices and Mo at one point (or directly over balls) q_2..q_n, δπ (``Y``: the basis at q, when
+        already evaluated)."""
         n = self.n
-        Y, _ = self._basis(q)
+        Y = self._basis(q)[0] if Y is None else Y
         Mo, _, Minv, DGMo, DG, second = self._core(Y, dpi)
         absDG = arb_mat(_abs_mat(DG, n))
         absMo = arb_mat(_abs_mat(Mo, n))
