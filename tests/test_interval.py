@@ -162,3 +162,25 @@ def test_model_graph_enclosures_agree_with_arb(model_graph, a, b, q, wa, wb, wq)
         assert _contains(float(olo[0]), float(ohi[0]), c)
         if ball.is_finite():
             assert not (flint.arb(float(ohi[0])) < ball.lower()) and not (ball.upper() < flint.arb(float(olo[0])))
+
+
+def test_round_up_and_down_reach_the_next_float_and_stay_within_two_ulps():
+    """round_up / round_down against numpy's nextafter on every kind of float: random magnitudes over the whole
+    exponent range, subnormals, zeros, the largest floats, the binade edges, ±inf and NaN."""
+    from verify.interval import round_down, round_up
+
+    rng = np.random.default_rng(7)
+    tiny, big = 2.0**-1074, np.finfo(float).max
+    edges = [2.0**e for e in range(-1074, 1024, 7)]
+    x = np.concatenate([
+        rng.standard_normal(20000) * 10.0 ** rng.uniform(-320, 308, 20000),
+        np.array(edges), -np.array(edges), np.nextafter(np.array(edges), 0), np.nextafter(np.array(edges), np.inf),
+        np.array([0.0, -0.0, tiny, -tiny, 3 * tiny, big, -big, np.inf, -np.inf, 2.2250738585072014e-308]),
+    ])
+    with np.errstate(over="ignore"):
+        up, down = round_up(x), round_down(x)
+        nu, nd = np.nextafter(x, np.inf), np.nextafter(x, -np.inf)
+    assert np.all(up >= nu) and np.all(down <= nd)
+    assert np.all(up <= np.nextafter(np.nextafter(nu, np.inf), np.inf))  # at most two ulps beyond the next
+    assert np.all(down >= np.nextafter(np.nextafter(nd, -np.inf), -np.inf))
+    assert np.isnan(round_up(np.nan)) and np.isnan(round_down(np.nan))

@@ -54,9 +54,9 @@ holds constants CasADi folded in floating point, and its enclosures are widened 
 that folding error for every q (:func:`verify.chain._fold_bounds`); a basis without ``fold`` is its own graph.
 
 Interval matrices are pairs ``(lo, hi)`` of float arrays ``(..., n, m)``. Every sum and product of floats is
-rounded outwards with ``nextafter`` (IEEE 754 operations are correctly rounded, so one ulp outward encloses the
-real result); the q-dependent entries come from walking the CasADi graph of ``Y_k`` with
-:class:`verify.interval.NumpyIntervals`.
+rounded outwards to at least the next float (IEEE 754 operations are correctly rounded, so one ulp outward
+encloses the real result; :func:`verify.interval.round_up`); the q-dependent entries come from walking the
+CasADi graph of ``Y_k`` with :class:`verify.interval.NumpyIntervals`.
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ import casadi as ca
 import numpy as np
 
 from .graph import OperatorArithmetic, Program
-from .interval import NumpyIntervals
+from .interval import NumpyIntervals, round_down, round_up
 
 __all__ = [
     "QUANTITIES",
@@ -93,12 +93,7 @@ _INF = np.inf
 _IA = NumpyIntervals()
 
 
-def _down(x):
-    return np.nextafter(x, -_INF)
-
-
-def _up(x):
-    return np.nextafter(x, _INF)
+_down, _up = round_down, round_up  # every outward rounding of the module (verify.interval)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -774,26 +769,47 @@ def _derivative_bound(basis, qlo, qhi, Yp, dY, rad, A, crude):
     Rbar = _abs_upper(R)[:, None]
     KdMo = np.stack([_abs_upper(t) for t in CdMo], axis=1)[:, :, None]  # (B, d, 1, n, n)
 
-    def step(x, rounded=True):  # b + K x, rounded upwards (NaN from 0·inf: inf); unrounded for the candidate
-        mul = umatmul if rounded else np.matmul
-        up = _up if rounded else (lambda v: v)  # noqa: E731
-        out = up(b + mul(Rbar[:, :, None], x))
+    def step(x):  # b + K x, rounded upwards (NaN from 0·inf: inf)
+        out = _up(b + umatmul(Rbar[:, :, None], x))
         for j in range(d):
-            out = up(out + up(mul(KdMo, x[:, j:j + 1]) * rad[:, j, None, None, None, None]))
+            out = _up(out + _up(umatmul(KdMo, x[:, j:j + 1]) * rad[:, j, None, None, None, None]))
         return np.where(np.isnan(out), _INF, out)
 
     x = np.where(np.isfinite(crude), crude, _INF)
     x = np.minimum(x, step(x))
-    # the candidate: the fixed-point iteration in plain floats (only the final test is rounded), a fixed number
-    # of times (a box's numbers must not depend on the other boxes of its batch)
-    y = np.zeros_like(b)
-    with np.errstate(all="ignore"):
-        for _ in range(30):
-            y = step(y, rounded=False)
-        y = _up(_up(y * (1.0 + 1e-6)) + 1e-300)
+    y = _up(_up(_fixed_point(b, Rbar[:, 0], KdMo[:, :, 0], rad) * (1.0 + 1e-6)) + 1e-300)
     sy = step(y)
     proved = np.all(np.isfinite(y) & (sy < y), axis=(1, 2, 3, 4))
     return np.minimum(x, np.where(proved[:, None, None, None, None], sy, _INF))
+
+
+def _fixed_point(b, Rbar, KdMo, rad):
+    """A float candidate y ≈ (I − K)⁻¹b ≥ 0 for the bootstrap of :func:`_derivative_bound`, (B, d, p, n, n).
+
+    K acts on the d derivatives of each column of each A_k alike: on z = (x_1, ..., x_d)[:, c] ∈ R^{dn} it is
+    the dn × dn matrix with blocks δ_ij|R| + ρ_j|C·∂_iMo|, so one batched solve with all p·n columns as right-hand
+    sides replaces the fixed-point iteration (which needed 30 sweeps, a sixth of a box's cost, and stopped short
+    of the fixed point where ρ(K) is near 1). Only a candidate: the proof is the rounded test b + Ky < y with
+    y > 0, whatever y is, so a failed solve (K singular or not finite) gives inf and proves nothing.
+    """
+    B, d, p, n, _ = b.shape
+    K = np.einsum("ij,bmk->bimjk", np.eye(d), Rbar) + KdMo[:, :, :, None, :] * rad[:, None, None, :, None]
+    IK = np.eye(d * n) - K.reshape(B, d * n, d * n)
+    rhs = np.moveaxis(b, 2, 3).reshape(B, d * n, p * n)
+    ok = np.all(np.isfinite(IK), axis=(1, 2)) & np.all(np.isfinite(rhs), axis=(1, 2))
+    y = np.full_like(rhs, _INF)
+    idx = np.flatnonzero(ok)
+    with np.errstate(all="ignore"):
+        try:
+            y[idx] = np.linalg.solve(IK[idx], rhs[idx])
+        except np.linalg.LinAlgError:  # a singular I − K in the batch: box by box
+            for k in idx:
+                try:
+                    y[k] = np.linalg.solve(IK[k], rhs[k])
+                except np.linalg.LinAlgError:
+                    pass
+    y = np.where(np.isnan(y), _INF, np.maximum(y, 0.0))  # y > 0 is what the test needs (added after)
+    return np.moveaxis(y.reshape(B, d, n, p, n), 3, 2)
 
 
 def _product_mean_value(basis, Y, dY, rad, plo, phi, point, upper, G, iterations: int = 40, box=None):

@@ -4,7 +4,7 @@ An interval is a pair ``(lo, hi)`` of float64 arrays of the same shape; each ele
 Every rule returns an enclosure of the exact real result for all reals in the operands:
 
 * ``+ - * /`` and ``sqrt`` are correctly rounded in IEEE 754, so moving each end one ulp outwards
-  (``nextafter``) encloses the real result;
+  (to at least the next float, :func:`round_up` / :func:`round_down`) encloses the real result;
 * ``sin``/``cos`` come from libm/numpy, which are not correctly rounded: their ends are widened by
   :data:`TRIG_SLACK` (absolute; 16 ulp of 1, beyond the ≤ 4 ulp error of glibc and of numpy's SIMD kernels)
   and clipped to [-1, 1]; extrema inside the interval are detected with a safety margin, so a near miss
@@ -28,12 +28,31 @@ _INF = np.inf
 _PI = np.pi
 
 
-def _down(x):
-    return np.nextafter(x, -_INF)
+_MAX = np.finfo(float).max
+_ULP = 2.0**-52  # the spacing of floats is at most |x|·2⁻⁵² (normal x) or 2⁻¹⁰⁷⁴ (subnormal, zero)
+_TINY = 2.0**-1074
 
 
-def _up(x):
-    return np.nextafter(x, _INF)
+def round_up(x):
+    """A float ≥ nextafter(x, +inf) for every float x (NaN stays NaN): the upward rounding of every enclosure.
+
+    x + t with t = fl(|x|·2⁻⁵² + 2⁻¹⁰⁷⁴) ≥ the gap from x to the next float (the product is exact for normal
+    results, off by ≤ 2⁻¹⁰⁷⁵ when subnormal, which the added 2⁻¹⁰⁷⁴ covers), and round-to-nearest is monotone,
+    so fl(x + t) ≥ the next float. At most two ulps above it, and about 40× cheaper than ``np.nextafter``
+    (measured: 0.88 ms against 0.02 ms per 37 800 entries; the upward roundings were a quarter of the n-link
+    engine's time). −inf (an overflowed negative value) goes to −max first, as nextafter does.
+    """
+    x = np.maximum(x, -_MAX)
+    return x + (np.abs(x) * _ULP + _TINY)  # overflows (to +inf, as nextafter) only from +max
+
+
+def round_down(x):
+    """A float ≤ nextafter(x, −inf) for every float x (see :func:`round_up`)."""
+    x = np.minimum(x, _MAX)
+    return x - (np.abs(x) * _ULP + _TINY)
+
+
+_down, _up = round_down, round_up
 
 
 def _out(lo, hi):

@@ -16,7 +16,12 @@ with (τI − B̄(s))x ≥ 1, checked exactly (then (I − B̄(s))x ≥ 1 too, a
 probe's own partition is not stored (a certificate stays one partition large).
 
 The search brackets the margin between a certified scale and a scale that is refuted or undecided and bisects to
-``tol``; the result says which, so an upper end that is only undecided is never printed as the margin.
+``tol``; the result says which, so an upper end that is only undecided is never printed as the margin. The probes
+near the margin are the dear ones (an undecided probe spends the whole box budget: 36 s of arm3's 131 s with
+plain bisection from 1), so the search starts from a *hint*, the scale at which the main run's bound would reach τ
+if it grew linearly with the box (:func:`hint`, τ/ρ(B̄) at scale 1), and gallops from there by steps of ``tol``
+doubling, then bisects. The hint only orders the probes: every scale claimed is a certified probe, and the bracket
+closes to ``tol`` as without it (arm3: product 7 probes, 131 s → 2 probes; separated 6 → 2).
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ import numpy as np
 from .spec import Spec
 from .xi import SOUND_BOUND, safe_tau
 
-__all__ = ["probe", "probe_with_proof", "scaling_margin"]
+__all__ = ["hint", "probe", "probe_with_proof", "scaling_margin"]
 
 
 def probe(spec: Spec, formulation: str, scale: float) -> str:
@@ -89,9 +94,28 @@ def _largest_scale(spec: Spec) -> float:
     return min(limits) if limits else math.inf
 
 
+def hint(upper, tau: float) -> float | None:
+    """τ/ρ(B̄): where the bound B̄ of the formulation's matrix at scale 1 would reach τ if it grew linearly with
+    the box (the linear term of B does; the rest grows faster, the bounds' slack less). None when B̄ has an
+    infinite entry or ρ(B̄) = 0: the search then starts from scale 1."""
+    B = np.asarray(upper, dtype=float)
+    if B.size == 0 or not np.all(np.isfinite(B)):
+        return None
+    rho = float(np.max(np.abs(np.linalg.eigvals(B))))
+    return tau / rho if rho > 0 else None
+
+
 def scaling_margin(spec: Spec, formulation: str = "product", tol: float = 0.05,
-                   progress: Callable[[str], None] | None = None) -> dict:
+                   progress: Callable[[str], None] | None = None, start: float | None = None) -> dict:
     """The largest certified scale of the whole inertial-parameter box, to ``tol`` (absolute, on the scale).
+
+    Parameters
+    ----------
+    start : float, optional
+        A guess of the margin (:func:`hint`): the first probe is at ``start − tol/2``, and the search gallops
+        from there (steps tol, 2·tol, 4·tol, ... up while certified, down while not) until it brackets the margin,
+        then bisects. Default: the first probe at scale 1. It changes which scales are probed, never what a
+        result claims.
 
     Returns
     -------
@@ -117,7 +141,8 @@ def scaling_margin(spec: Spec, formulation: str = "product", tol: float = 0.05,
         return probes[repr(s)]
 
     lo, hi, hi_status = 0.0, s_max * (1 - 1e-9), None
-    s = min(1.0, hi)
+    s = min(1.0 if start is None else max(start - tol / 2, tol / 2), hi)
+    step = tol
     while True:
         status = outcome(s)
         if status == "certified":
@@ -125,11 +150,19 @@ def scaling_margin(spec: Spec, formulation: str = "product", tol: float = 0.05,
             if s >= hi:
                 hi_status = "limit"  # the box cannot grow further: masses would reach zero
                 break
-            s = min(2 * s, hi) if hi_status is None else (lo + hi) / 2
+            if hi_status is None:  # gallop up (by doubling from 1 without a start, as before)
+                s = min(s + step if start is not None else 2 * s, hi)
+                step *= 2
+            else:
+                s = (lo + hi) / 2
         else:
             hi, hi_status = s, status
-            s = (lo + hi) / 2
-        if hi_status is not None and hi - lo <= tol:
+            if lo == 0.0 and start is not None and s - step > tol / 2:  # gallop down
+                s -= step
+                step *= 2
+            else:
+                s = (lo + hi) / 2
+        if hi_status is not None and hi - lo <= tol * (1 + 1e-9):  # a gallop step of tol closes it
             break
     out = {"margin": lo, "above": hi, "above_status": hi_status, "probes": probes, "tol": tol}
     if lo > 0:

@@ -156,5 +156,8 @@ def certify_chain(
     }
     if with_max_uncertainty:
         say("maximal allowable uncertainty: scaling margin of the whole box")
-        doc["max_uncertainty"] = {f: margin.scaling_margin(spec, f, progress=say) for f in xi.SOUND_BOUND}
+        tau = xi.safe_tau(spec)  # the search starts where the main bounds, grown linearly, would reach τ
+        doc["max_uncertainty"] = {
+            f: margin.scaling_margin(spec, f, progress=say, start=margin.hint(result.bounds[b].upper, tau))
+            for f, b in xi.SOUND_BOUND.items()}
     return seal(doc)
