@@ -111,3 +111,23 @@ def scale_family(n: int) -> tuple[InertiaBasis, np.ndarray, np.ndarray]:
     L, m = 0.5, 2.0
     b = rod_chain_basis([L] * n, [m] * n, [L / 2] * n, [m * L * L / 12] * n, payload=0.5)
     return b, np.full(n - 1, -np.pi), np.full(n - 1, np.pi)
+
+
+def example_spec(name: str):
+    """A spec of examples/nlink/ by name; ``arm4_full`` is arm4.toml over its box before it was narrowed to a
+    task envelope: full joint turns, ±10 % masses and inertias, ±20 % payload (the hard case of the engine's
+    tests: the stretched-out arm inside, where the E-forms fail and Mo is worst conditioned)."""
+    import dataclasses
+    import math
+    from pathlib import Path
+
+    from verify.spec import load_spec
+
+    here = Path(__file__).parent.parent / "examples" / "nlink"
+    if name != "arm4_full":
+        return load_spec(here / f"{name}.toml")
+    spec = load_spec(here / "arm4.toml")
+    n = spec.arm.n
+    unc = dataclasses.replace(spec.uncertainty, mass=(0.1,) * n, inertia=(0.1,) * n, payload=0.2,
+                              q=((-math.pi, math.pi),) * (n - 1))
+    return dataclasses.replace(spec, uncertainty=unc)

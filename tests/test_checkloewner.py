@@ -5,6 +5,7 @@ import itertools
 
 import numpy as np
 import pytest
+from basis_fixture import example_spec
 from flint import arb, arb_mat, ctx
 from test_chain_pinocchio import crba, pinocchio_model
 
@@ -12,7 +13,6 @@ from verify import checkchain
 from verify.armball import ChainArm
 from verify.checkcore import MATRIX_BOUNDS
 from verify.checkloewner import loewner_radius, positive_definite
-from verify.spec import load_spec
 
 
 def balls(A, rad=0.0):
@@ -57,7 +57,7 @@ def test_ldl_proof_agrees_with_numpy_eigenvalues():
 
 @pytest.fixture(scope="module")
 def arm4():
-    spec = load_spec("examples/nlink/arm4.toml")
+    spec = example_spec("arm4_full")  # the box where the E-forms fail at the stretched-out arm
     a, u = spec.arm, spec.uncertainty
     arm = ChainArm(a.lengths, [k.r for k in a.links], a.masses, [k.inertia for k in a.links], a.payload.mass)
     rel = np.array([*u.mass, *u.inertia, u.payload])

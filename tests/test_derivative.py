@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from basis_fixture import example_spec
 
 from verify import enclose as en
 from verify.chain import inertia_basis
@@ -19,7 +20,7 @@ EXAMPLES = Path(__file__).parent.parent / "examples" / "nlink"
 
 
 def _basis(name):
-    spec = load_spec(EXAMPLES / f"{name}.toml")
+    spec = example_spec(name)
     return inertia_basis(spec.arm, spec.uncertainty)
 
 
@@ -28,7 +29,7 @@ def _jacobian(basis, q):
     return np.array(f.jacobian(q)).reshape(f.p * f.n * f.n, f.d, order="F")  # rows: Y_k column-major
 
 
-@pytest.mark.parametrize("name", ["arm3", "arm4"])
+@pytest.mark.parametrize("name", ["arm3", "arm4_full"])
 def test_hessian_enclosure_holds_difference_quotients(name):
     basis = _basis(name)
     f = en.basis_functions(basis)
@@ -76,7 +77,7 @@ def _bound(basis, lo, hi):
     return en._derivative_bound(basis, lo, hi, Yp, dY, rad, whole, crude)
 
 
-@pytest.mark.parametrize("name", ["arm3", "arm4"])
+@pytest.mark.parametrize("name", ["arm3", "arm4_full"])
 def test_derivative_bound_holds_at_sampled_points_and_is_tight_on_small_boxes(name):
     basis = _basis(name)
     rng = np.random.default_rng(11)

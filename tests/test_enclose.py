@@ -9,7 +9,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from basis_fixture import paper_basis, rod_chain_basis, scale_family
+from basis_fixture import example_spec, paper_basis, rod_chain_basis, scale_family
 
 from verify import enclose as en
 from verify.bnb import bound_basis, decides
@@ -322,14 +322,12 @@ def test_three_link_family_bounds_hold_against_sampling():
 # --------------------------------------------------------------------------------------------------------------
 # part A's model (verify.chain.inertia_basis) on the shipped n-link examples
 # --------------------------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("example", ["arm2_vertical", "arm3", "arm4"])
+@pytest.mark.parametrize("example", ["arm2_vertical", "arm3", "arm4_full"])
 def test_chain_examples_box_uppers_hold_against_sampling(example):
-    from pathlib import Path
 
     from verify.chain import inertia_basis
-    from verify.spec import load_spec
 
-    spec = load_spec(Path(__file__).parent.parent / "examples" / "nlink" / f"{example}.toml")
+    spec = example_spec(example)
     basis = inertia_basis(spec.arm, spec.uncertainty)
     q = np.array(spec.uncertainty.q)
     rng = np.random.default_rng(20)

@@ -12,6 +12,7 @@ from verify.urdf import read_chain
 
 HERE = Path(__file__).parent.parent / "examples" / "nlink"
 EXAMPLES = {"arm3.toml": 3, "arm2_vertical.toml": 2, "arm4.toml": 4, "arm4_family.toml": 4}
+MASS_UNCERTAINTY = {"arm4.toml": 0.05}  # a task envelope with CAD inertias; the others ±10 %
 
 
 @pytest.mark.parametrize("name,n", EXAMPLES.items())
@@ -22,7 +23,7 @@ def test_example_loads_and_is_outside_the_paper_class(name, n):
     for k in arm.links:  # rod links: centre of mass at L/2, inertia m·L²/12 about it (to the digits written)
         assert k.r == pytest.approx(k.length / 2, rel=1e-15)
         assert k.inertia == pytest.approx(k.mass * k.length**2 / 12, rel=1e-10)
-    assert spec.uncertainty.mass == (0.1,) * n and len(spec.uncertainty.q) == n - 1
+    assert spec.uncertainty.mass == (MASS_UNCERTAINTY.get(name, 0.1),) * n and len(spec.uncertainty.q) == n - 1
     # M(q) is positive definite where the bounds must hold (a sample: what a bound engine will need)
     model = ChainModel(arm)
     rng = np.random.default_rng(n)
@@ -40,7 +41,7 @@ def test_vertical_two_link_has_friction_and_disturbance():
 
 def test_payload_examples():
     assert load_spec(HERE / "arm3.toml").arm.payload.mass == 0.5
-    assert load_spec(HERE / "arm4.toml").uncertainty.payload == 0.2
+    assert load_spec(HERE / "arm4.toml").uncertainty.payload == 0.1
 
 
 def test_arm4_family_is_the_benchmark_family_at_n4():

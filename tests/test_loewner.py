@@ -12,18 +12,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from basis_fixture import example_spec
 from flint import arb
 from test_chain_pinocchio import crba, pinocchio_model
 
 from verify import enclose as en
 from verify.chain import inertia_basis, parameter_names
-from verify.spec import load_spec
 
 EXAMPLES = Path(__file__).parent.parent / "examples" / "nlink"
 
 
 def _spec(name):
-    return load_spec(EXAMPLES / f"{name}.toml")
+    return example_spec(name)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -56,7 +56,7 @@ def test_positive_definite_proof_agrees_with_eigvalsh(n):
 # --------------------------------------------------------------------------------------------------------------
 # the exact model: the graph's Y_k widened by basis.fold contain the exact (PSD) Y_k
 # --------------------------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["arm2_vertical", "arm3", "arm4"])
+@pytest.mark.parametrize("name", ["arm2_vertical", "arm3", "arm4_full"])
 def test_fold_bound_covers_the_graph_against_the_exact_arb_model(name):
     from flint import ctx
 
@@ -113,7 +113,7 @@ def _F_pinocchio(spec, basis, q_rel, dpi):
 def test_point_bound_at_stretched_arm4_is_below_one_and_holds_at_every_vertex():
     """The E-form needs ρ(Ē) < 1 there (false: 0.93 with Ē's entries at different vertices, ρ(B̄) was 1.65); the
     Loewner form bounds |ΔG·Mo| over the whole box of 9 parameters at q = 0 with ρ < 1."""
-    spec = _spec("arm4")
+    spec = _spec("arm4_full")
     basis = inertia_basis(spec.arm, spec.uncertainty)
     q = np.zeros((1, 3))
     U = en.enclose(basis, q, q).upper["delta_G_M_o"][0]
@@ -129,7 +129,7 @@ def test_point_bound_at_stretched_arm4_is_below_one_and_holds_at_every_vertex():
 
 @pytest.mark.parametrize("width", [0.01, 0.04])
 def test_box_bounds_near_stretched_arm4_hold_at_random_points(width):
-    spec = _spec("arm4")
+    spec = _spec("arm4_full")
     basis = inertia_basis(spec.arm, spec.uncertainty)
     rng = np.random.default_rng(5)
     B = 12

@@ -8,18 +8,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from basis_fixture import example_spec
 
 from verify import enclose as en
 from verify.bnb import bound_basis, decision_targets, is_m_matrix_bound
 from verify.chain import inertia_basis
-from verify.spec import load_spec
 
 SLACK = 1e-12
 EXAMPLES = Path(__file__).parent.parent / "examples" / "nlink"
 
 
 def _example_basis(name):
-    spec = load_spec(EXAMPLES / f"{name}.toml")
+    spec = example_spec(name)
     q = np.array(spec.uncertainty.q)
     return inertia_basis(spec.arm, spec.uncertainty), q[:, 0], q[:, 1]
 
@@ -57,7 +57,7 @@ def _mean_value_alone(basis, qlo, qhi, plo, phi):
 
 
 @pytest.mark.parametrize("example, width, split", [("arm3", 0.02, False), ("arm3", 0.06, True),
-                                                   ("arm4", 0.02, False), ("arm2_vertical", 0.2, True)])
+                                                   ("arm4_full", 0.02, False), ("arm2_vertical", 0.2, True)])
 def test_mean_value_form_alone_never_below_values_at_random_points(example, width, split):
     basis, qlo, qhi = _example_basis(example)
     rng = np.random.default_rng(31)

@@ -276,7 +276,9 @@ def test_cli_without_a_certificate_reports_undecided_with_the_baselines(tmp_path
     """`python -m reports ARM.toml` for a 4-link arm whose bounds are not finite within the budget: exit 0, a report
     that says UNDECIDED with the engine's reason and the baselines' runs, and no certificate.json."""
     spec = tmp_path / "arm4.toml"
-    spec.write_text((ROOT / "examples/nlink/arm4.toml").read_text() + "\n[bounds]\nmax_boxes = 20\n")
+    text = (ROOT / "examples/nlink/arm4.toml").read_text()
+    assert "max_boxes = 4000" in text
+    spec.write_text(text.replace("max_boxes = 4000", "max_boxes = 20"))
     out = tmp_path / "out"
     proc = subprocess.run([sys.executable, "-m", "reports", str(spec), "--out", str(out)], cwd=ROOT,
                           capture_output=True, text=True, timeout=600)

@@ -105,7 +105,7 @@ def hint(upper, tau: float) -> float | None:
     return tau / rho if rho > 0 else None
 
 
-def scaling_margin(spec: Spec, formulation: str = "product", tol: float = 0.05,
+def scaling_margin(spec: Spec, formulation: str = "product", tol: float = 0.025,
                    progress: Callable[[str], None] | None = None, start: float | None = None) -> dict:
     """The largest certified scale of the whole inertial-parameter box, to ``tol`` (absolute, on the scale).
 
