@@ -14,7 +14,11 @@ default tolerance (1e-3 for n ≥ 3) or the box budget, the boxes of the final p
 the attained lower of |ΔG·Mo| (float eigenvalues: the margin of the verdict is how far ρ(B̄) is below τ, or
 ρ(lower) above it), the number of open entries and where the time went.
 
-Run by hand: ``PYTHONPATH=. python bench/scale.py [--budget B] [--n 2 3 4] [--fixture] [--q-only]``.
+Times are wall clock (perf_counter) and, beside them, the CPU time of the process (``cpu s``: what another job on
+the machine does not inflate much). ``--budget`` takes one budget for every n or one per n (the larger arms are
+refuted at their first box, so their budget only says how long tightening the uppers takes).
+
+Run by hand: ``PYTHONPATH=. python bench/scale.py [--budget B [B ...]] [--n 2 3 4] [--fixture] [--q-only]``.
 """
 
 from __future__ import annotations
@@ -81,10 +85,10 @@ def run(n: int, budget: int, split: bool, fixture: bool = False) -> dict:
                 events[key] = (time.perf_counter() - t0, int(msg.split(" at ")[1].split()[0]))
 
     tracemalloc.start()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = bound_basis(basis, qlo, qhi, max_boxes=budget, split_parameters=split, progress=progress,
                       decide=("delta_G_M_o", tau))
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     B = res.bounds["delta_G_M_o"]
@@ -100,7 +104,7 @@ def run(n: int, budget: int, split: bool, fixture: bool = False) -> dict:
     open_entries = sum(int(np.sum(b.status != "closed")) for b in res.bounds.values())
     return {
         "n": n, "p": len(basis.Y), "verdict": verdict, "t_verdict": when[0], "boxes_verdict": when[1],
-        "seconds": seconds, "boxes": res.boxes, "evaluated": res.evaluated, "peak_MB": peak / 2**20,
+        "seconds": seconds, "cpu": cpu, "boxes": res.boxes, "evaluated": res.evaluated, "peak_MB": peak / 2**20,
         "gap": res.largest_gap(), "rho_upper": _rho(B.upper), "rho_lower": _rho(B.lower), "open": open_entries,
         "entries": 4 * n * n, "timings": res.timings,
     }
@@ -109,20 +113,23 @@ def run(n: int, budget: int, split: bool, fixture: bool = False) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, nargs="+", default=[2, 3, 4, 5, 6])
-    ap.add_argument("--budget", type=int, default=20000, help="max boxes per n")
+    ap.add_argument("--budget", type=int, nargs="+", default=[20000], help="max boxes: one for all n, or one per n")
     ap.add_argument("--q-only", action="store_true", help="split q only (no parameter splitting)")
     ap.add_argument("--fixture", action="store_true", help="the family from tests/basis_fixture.py")
     args = ap.parse_args(argv)
-    print(f"τ = {safe_tau(family_spec(2))!r}; budget {args.budget} boxes; "
+    if len(args.budget) not in (1, len(args.n)):
+        ap.error(f"--budget: give one budget or one per n ({len(args.n)}), got {len(args.budget)}")
+    budgets = args.budget * len(args.n) if len(args.budget) == 1 else args.budget
+    print(f"τ = {safe_tau(family_spec(2))!r}; budgets {dict(zip(args.n, budgets, strict=True))} boxes; "
           f"load average {os.getloadavg()[0]:.2f} at the start", flush=True)
     head = (f"{'n':>2} {'p':>3} {'verdict':>10} {'t verdict':>9} {'boxes':>6} {'ρ(B̄)':>7} {'ρ(low)':>7} "
-            f"{'t all s':>8} {'boxes':>7} {'peak MB':>8} {'gap':>9} {'open':>8}  where the time went (s)")
+            f"{'t all s':>8} {'cpu s':>7} {'boxes':>7} {'peak MB':>8} {'gap':>9} {'open':>8}  where the time went (s)")
     print(head, flush=True)
-    for n in args.n:
-        r = run(n, args.budget, not args.q_only, args.fixture)
+    for n, budget in zip(args.n, budgets, strict=True):
+        r = run(n, budget, not args.q_only, args.fixture)
         where = ", ".join(f"{k} {v:.1f}" for k, v in r["timings"].items())
         print(f"{r['n']:>2} {r['p']:>3} {r['verdict']:>10} {r['t_verdict']:>9.1f} {r['boxes_verdict']:>6} "
-              f"{r['rho_upper']:>7.3f} {r['rho_lower']:>7.3f} {r['seconds']:>8.1f} {r['boxes']:>7} "
+              f"{r['rho_upper']:>7.3f} {r['rho_lower']:>7.3f} {r['seconds']:>8.1f} {r['cpu']:>7.1f} {r['boxes']:>7} "
               f"{r['peak_MB']:>8.1f} {r['gap']:>9.2e} {r['open']:>3}/{r['entries']:<4}  {where}", flush=True)
     print(f"load average {os.getloadavg()[0]:.2f} at the end", flush=True)
 

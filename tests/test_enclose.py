@@ -130,6 +130,39 @@ def test_inverse_enclosure_contains_numpy_inverse(n):
     assert np.all(Gp[1] - Gp[0] <= 1e-10 * np.max(np.abs(Gp[0]), axis=(1, 2), keepdims=True))
 
 
+@pytest.mark.parametrize("point_a,point_b", [(False, False), (True, False), (False, True), (True, True)])
+@pytest.mark.parametrize("scale", [1.0, 1e-160, 1e150])
+def test_imatmul_encloses_exact_products_of_members(point_a, point_b, scale):
+    """imatmul against exact rational arithmetic: for interval and point operands (one array for both ends, the
+    one-matmul path), every product of matrices inside the operands lies in the enclosure, ends included, also
+    where the products underflow (1e-160²) or are huge; point × point is within a few ulps."""
+    rng = np.random.default_rng(int(point_a) + 2 * int(point_b) + (3 if scale < 1 else 7 if scale > 1 else 0))
+
+    def operand(shape, point):
+        m = rng.standard_normal(shape) * scale * 10.0 ** rng.integers(-3, 4, shape)
+        if point:
+            return (m, m)
+        r = np.abs(rng.standard_normal(shape)) * np.abs(m) * 10.0 ** rng.integers(-16, 0, shape)
+        return (m - r, m + r)
+
+    a, b = operand((40, 2, 3), point_a), operand((40, 3, 4), point_b)
+    lo, hi = en.imatmul(a, b)
+    for t in range(6):  # the ends and random members
+        def pick(iv, t=t):
+            return iv[t % 2] if t < 2 else iv[0] + rng.uniform(0, 1, iv[0].shape) * (iv[1] - iv[0])
+
+        A, B = np.clip(pick(a), *a), np.clip(pick(b), *b)
+        for i in range(A.shape[0]):
+            for r in range(2):
+                for c in range(4):
+                    exact = sum(Fraction(A[i, r, j]) * Fraction(B[i, j, c]) for j in range(3))
+                    assert Fraction(lo[i, r, c]) <= exact <= Fraction(hi[i, r, c])
+    if point_a and point_b:
+        C = a[0] @ b[0]
+        width = np.abs(hi - lo) / np.maximum(np.abs(a[0]) @ np.abs(b[0]), 1e-300)
+        assert np.all(width < 1e-13) and np.all((lo <= C) & (C <= hi))
+
+
 def test_neumann_upper_bounds_the_inverse_and_refuses_rho_above_one():
     rng = np.random.default_rng(3)
     E = rng.uniform(0, 1, (200, 4, 4))

@@ -251,19 +251,30 @@ def imatmul(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) 
     Midpoint–radius form (one batched matmul per term, instead of 4k products and k outward additions):
     with A = mA + ΔA, |ΔA| ≤ rA and likewise B, A·B − mA·mB = mA ΔB + ΔA mB + ΔA ΔB, so
     |A·B − mA·mB| ≤ |mA| rB + rA (|mB| + rB); the float product C = fl(mA·mB) is off by at most
-    γ_k |mA||mB| (+ underflow), and every non-negative float sum or product above underestimates its real
-    value by at most a factor (1 − γ_{k+4}): the radius is therefore
-    rad = fl(T1 + T2 + γ_k T3)·(1 + 3(k+5)u) + 4(k+1)η with T1 = |mA| rB, T2 = rA (|mB| + rB), T3 = |mA||mB| in
-    floats, and the result [C − rad, C + rad] is rounded outwards. The radius form is at most 1.5 times the
-    endpoint form's width (Rump 1999) and exact for point matrices up to rounding.
+    γ_k |mA||mB| (+ underflow). The radius is computed as
+    T = |mA|·(rB + ⌈γ_k|mB|⌉) + rA·(|mB| + rB) (two matmuls; ⌈·⌉ rounded upwards, which also covers underflow
+    in that product), and for a *point* operand (both ends one array, ``(X, X)``: no radius, midpoint X itself)
+    T = |mA|·(rB + ⌈γ_k|mB|⌉) or (⌈γ_k|mA|⌉ + rA)·|mB| (one matmul: the preconditioned products of the Krawczyk
+    steps are all of this kind). Every non-negative float sum or product in T underestimates its real value by at
+    most a factor (1 − γ_{k+4}) (at most k + 2 roundings deep), so rad = fl(T)·(1 + 3(k+5)u) + 4(k+1)η bounds
+    the real radius (4(k+1)η: underflow in the matmuls), and [C − rad, C + rad] is rounded outwards. The radius
+    form is at most 1.5 times the endpoint form's width (Rump 1999) and exact for point matrices up to rounding.
     """
     k = a[0].shape[-1]
-    ma, ra = _midrad(a)
-    mb, rb = _midrad(b)
+    point_a, point_b = a[0] is a[1], b[0] is b[1]
+    ma, ra = (a[0], None) if point_a else _midrad(a)
+    mb, rb = (b[0], None) if point_b else _midrad(b)
+    g = _gamma(k)
     with np.errstate(invalid="ignore", over="ignore"):
         C = ma @ mb
         aa, ab = np.abs(ma), np.abs(mb)
-        T = aa @ rb + ra @ (ab + rb) + _gamma(k) * (aa @ ab)
+        if point_b:
+            left = _up(g * aa)
+            T = (left if point_a else left + ra) @ ab
+        else:
+            T = aa @ (rb + _up(g * ab))
+            if not point_a:
+                T = T + ra @ (ab + rb)
         rad = T * (1.0 + 3.0 * (k + 5) * _U) + 4 * (k + 1) * _ETA
         return _clean(_down(C - rad), _up(C + rad))
 
@@ -698,7 +709,7 @@ def _preconditioned_solve(C, Mp, dM, rad, Yp, dYs, A):
     """
     B, n = C.shape[:2]
     C = np.where(np.all(np.isfinite(C), axis=(1, 2))[:, None, None], C, 0.0)
-    Cm, Cm4 = (C, C), (C[:, None], C[:, None])
+    Cm, Cm4 = (C, C), (C[:, None],) * 2  # point matrices: one array for both ends
     CY = imatmul(Cm4, Yp)
     CM = imatmul(Cm, Mp)
     R = (_down(np.eye(n) - CM[1]), _up(np.eye(n) - CM[0]))
@@ -748,7 +759,7 @@ def _derivative_bound(basis, qlo, qhi, Yp, dY, rad, A, crude):
     Mop = _combine(p0, p0, Yp)
     C = _float_inverse(Mop)
     C = np.where(np.all(np.isfinite(C), axis=(1, 2))[:, None, None], C, 0.0)  # C = 0: R = I, nothing proved
-    Cm, Cm4 = (C, C), (C[:, None], C[:, None])
+    Cm, Cm4 = (C, C), (C[:, None],) * 2  # point matrices: one array for both ends
     lift = lambda t: (t[0][:, None], t[1][:, None])  # noqa: E731  (B, n, n) -> (B, 1, n, n)
     dMo = [_combine(p0, p0, (dY[0][:, i], dY[1][:, i])) for i in range(d)]
     CdMo = [imatmul(Cm, t) for t in dMo]
