@@ -188,11 +188,8 @@ class ClosedLoop:
         dt = self.disturbance.expression(t, pd)
         grid = ca.Function("grid", [x, t, rs, rds, rdds, ns, th, pd],
                            [ca.densify(ca.cse(ca.vertcat(self.outputs(x, th, rs, rds, rdds, dt, ns), dt)))])
-        self._grid = self._grid_pass(grid)
         self._reference = ref.evaluate(self.tgrid)
-        # the grid inputs that are the same in every run, as rows (CasADi's column-major (rows, N))
-        self._grid_rows = [self.tgrid[None, :], *(np.ascontiguousarray(self._reference[k].T)
-                                                  for k in ("r", "rdot", "rddot"))]
+        self._grid = self._grid_pass(grid)
         self.rhs = ca.Function("rhs", [t, x, p], [dae["ode"]], ["t", "x", "p"], ["xdot"])
         self.x0 = np.concatenate([np.asarray(ref.q0, dtype=float).reshape(n), np.zeros(n)])  # at rest at r(0)
 
@@ -202,10 +199,14 @@ class ClosedLoop:
         return self.builds["integrator"].how != "vm"
 
     def _grid_pass(self, grid: ca.Function):
-        """``grid`` at every point of the output grid in one call, ``(inputs, outputs)`` as for
-        :class:`~sim.vectorized.Vectorized`: compiled as one C loop over the grid when the loop compiles (the
-        parameters θ and the disturbance's are the same at every point), else vectorised in NumPy."""
-        N = self.tgrid.size
+        """``evaluate(noise, theta, pd) -> Y``: ``grid`` at every point of the output grid in one call, on the
+        states of the last run (the integrator's buffer), with the noise samples (N, 2n) (None: none), the
+        parameters θ and the disturbance's; ``Y`` (N, rows) is the pass's own buffer, overwritten by the next.
+
+        Compiled as one C loop over the grid when the loop compiles (θ and the disturbance's parameters are the
+        same at every point), else vectorised in NumPy (:class:`~sim.vectorized.Vectorized`)."""
+        N, nx = self._X.shape
+        refs = [np.ascontiguousarray(self._reference[k], dtype=float) for k in ("r", "rdot", "rddot")]
         if self._compile:
             mapped = grid.map(N, [False] * 6 + [True] * 2, [False])
             args = mapped.mx_in()
@@ -215,20 +216,33 @@ class ClosedLoop:
             if built.how != "vm":
                 fun = built.function
                 # CasADi is column-major: the (rows, N) matrix of an input is the C-ordered (N, rows) array, the
-                # transpose of the (rows, N) layout Vectorized takes, so inputs and output are copied across
-                ins = [np.zeros(fun.nnz_in(k) if k >= 6 else (N, fun.size_in(k)[0])) for k in range(fun.n_in())]
+                # layout of the integrator's states and of the reference, so both are read where they are (no
+                # copy, no transpose per run) and the constant inputs are bound once
+                ins = [self._X, self.tgrid.copy(), *refs, np.zeros((N, nx)), np.zeros(fun.nnz_in(6)),
+                       np.zeros(fun.nnz_in(7))]
                 out = np.zeros((N, fun.size_out(0)[0]))
                 buffer, run = bind(fun, dict(zip(fun.name_in(), ins, strict=True)), {fun.name_out(0): out})
 
-                def evaluate(inputs, outputs):
-                    for buf, a in zip(ins, inputs, strict=True):
-                        np.copyto(buf, a if buf.ndim == 1 else np.asarray(a).reshape(-1, N).T)
+                def evaluate(noise, theta, pd):
+                    if noise is not None:
+                        ins[5][:] = noise
+                    ins[6][:], ins[7][:] = theta, pd
                     run()
-                    np.copyto(outputs[0], out.T)
+                    return out
                 evaluate.fun, evaluate.buffer = grid, buffer  # the buffer must outlive the evaluations
                 return evaluate
         self.builds["grid"] = compiled.Compiled(grid, "vm", "vectorised in NumPy (sim.vectorized)")
-        return Vectorized(grid, N, fixed=[6, 7])
+        vec = Vectorized(grid, N, fixed=[6, 7])
+        rows = [self.tgrid[None, :], *(np.ascontiguousarray(r.T) for r in refs)]  # Vectorized takes (rows, N)
+        zeros = np.zeros((nx, N))
+
+        def evaluate(noise, theta, pd):
+            Y = np.zeros((grid.nnz_out(0), N))
+            vec([np.ascontiguousarray(self._X.T), *rows, zeros if noise is None else np.ascontiguousarray(noise.T),
+                 theta, pd], [Y])
+            return Y.T
+        evaluate.fun = grid
+        return evaluate
 
     def point(self, where) -> Point:
         """A :class:`~sim.cases.Point` as is, or masses (n,) with every other parameter nominal."""
@@ -297,22 +311,20 @@ class ClosedLoop:
             pt.name == "masses" else f"{self.name} at case {pt.name!r}"
         self._x0_in[:], self._p_in[:] = x0, p
         self._checked(self._integrate, (self._X, self._Q), p, where, x0)
-        X, Q = np.ascontiguousarray(self._X.T), self._Q[-1]  # the states as rows (2n, N); the quadratures at tf
+        Q = self._Q[-1]  # the quadratures at tf
         stats = self._ibuf.stats()
         refs = self._reference
         nd = self.disturbance.n_params
         th = self._ntheta
-        N = self.tgrid.size
-        ns = p[th + nd:].reshape(N, 2 * n).T if self.noisy else np.zeros((2 * n, N))
-        Y = np.zeros((self._grid.fun.nnz_out(0), N))
-        self._grid([X, *self._grid_rows, ns, p[:th], p[th:th + nd]], [Y])
+        ns = p[th + nd:].reshape(self.tgrid.size, 2 * n) if self.noisy else None
+        Y = self._grid(ns, p[:th], p[th:th + nd])  # (N, rows), on the states just written
         arrays = {"t": self.tgrid.copy(), "q": self._X[:, :n].copy(), "qdot": self._X[:, n:].copy(),
                   "r": refs["r"].copy(), "rdot": refs["rdot"].copy(), "rddot": refs["rddot"].copy(),
                   "ee_ref": refs["p"].copy()}
         at = 0
         for k in (*self._output_names, "ee", "d"):
-            rows = Y.shape[0] - at - n if k == "ee" else n  # the end effector: every row before d's n
-            arrays[k] = np.ascontiguousarray(Y[at:at + rows].T)
+            rows = Y.shape[1] - at - n if k == "ee" else n  # the end effector: every row before d's n
+            arrays[k] = Y[:, at:at + rows].copy()
             at += rows
         return RunResult(self.law.name, self.ref.trajectory.name, pt.masses().copy(), arrays,
                          INE=float(Q[0]), INU=float(Q[1]), INU_L2=math.sqrt(float(Q[2])),
