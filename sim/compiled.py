@@ -29,10 +29,16 @@ machine:
   moved cache, a load error, a mismatch — falls back to compiling again, or to the virtual machine; never to a
   different function.
 
-Flags: ``-O2 -ffp-contract=off``, no fast-math. gcc contracts a·b + c into a fused multiply-add by default
-wherever the target has one (not the x86-64 baseline, but e.g. aarch64), which changes the last bits; with
-contraction off every operation rounds as in the virtual machine, and the C library's sin, cos, tanh are the
-same calls, so the compiled functions return the virtual machine's values to the last bit (tested).
+Flags (:data:`FLAGS`): ``-O2 -ffp-contract=off``, no fast-math, and ``-mavx`` where the compiler's host has AVX.
+gcc contracts a·b + c into a fused multiply-add by default wherever the target has one (not the x86-64 baseline,
+but e.g. aarch64), which changes the last bits; with contraction off every operation rounds as in the virtual
+machine, and the C library's sin, cos, tanh are the same calls, so the compiled functions return the virtual
+machine's values to the last bit (tested). ``-mavx`` only changes how the same IEEE operations are encoded (VEX;
+it enables no fused multiply-add): on x86-64 the C library runs its AVX/FMA variants of sin, cos and tanh, and
+legacy-SSE code around those calls pays for every switch between the two encodings (``bench/sim.py``, n = 6: the
+grid outputs 2.3-3.9 → 1.7-1.8 ms, the integration −1 to −9 %; ``-mno-vzeroupper`` makes it 8.5 ms). Whether the host
+has AVX is the compiler's own answer (``-march=native`` predefines ``__AVX__``), and the flags are part of the
+key, so a cache shared with a machine without AVX never hands it such a library.
 """
 
 from __future__ import annotations
@@ -52,11 +58,13 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-__all__ = ["COMPILER", "FLAGS", "Compiled", "build_folder", "cache_dir", "cache_key", "compiled", "integrator",
-           "jit_options"]
+# FLAGS too, computed when first read (module __getattr__)
+__all__ = ["BASE_FLAGS", "COMPILER", "Compiled", "build_folder", "cache_dir", "cache_key", "compiled", "flags",
+           "integrator", "jit_options"]
 
 COMPILER = "gcc"
-FLAGS = ("-O2", "-ffp-contract=off")
+BASE_FLAGS = ("-O2", "-ffp-contract=off")
+"""The flags on every host; :data:`FLAGS` adds the host's (module docstring)."""
 MAX_BYTES = 2 * 2**30
 """The cache's size bound (entries are 1-5 MB: a loop of 2 to 6 joints)."""
 _TAG = "smc-verify-compiled-2"
@@ -92,6 +100,33 @@ def _compiler_id() -> str | None:
     return " ".join([os.path.realpath(path), *out])
 
 
+@functools.cache
+def _host_flags() -> tuple[str, ...]:
+    """``("-mavx",)`` when the compiler says its host has AVX (``-march=native`` predefines ``__AVX__``), else
+    ``()`` (another architecture, an old CPU, or a compiler that cannot tell)."""
+    path = shutil.which(COMPILER)
+    if path is None:
+        return ()
+    try:
+        macros = subprocess.run([path, "-march=native", "-dM", "-E", "-x", "c", os.devnull], capture_output=True,
+                                text=True, timeout=30, check=True).stdout.splitlines()
+    except (OSError, subprocess.SubprocessError):
+        return ()
+    return ("-mavx",) if "#define __AVX__ 1" in macros else ()
+
+
+def flags() -> tuple[str, ...]:
+    """The compiler flags: :data:`BASE_FLAGS` and the host's (``-mavx`` where it has AVX)."""
+    return BASE_FLAGS + _host_flags()
+
+
+def __getattr__(name: str):
+    # FLAGS asks the compiler about its host: only when it is first needed, not on import
+    if name == "FLAGS":
+        return flags()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 def jit_options() -> dict | None:
     """CasADi options that compile a function with the system C compiler (:data:`FLAGS`), or None when there is
     none. The compiled function serializes with a link to its library (what the cache stores)."""
@@ -101,7 +136,7 @@ def jit_options() -> dict | None:
     # the sources in the wrong place
     return {"jit": True, "compiler": "shell", "jit_cleanup": False, "jit_temp_suffix": True,
             "jit_serialize": "link",
-            "jit_options": {"compiler": COMPILER, "flags": list(FLAGS), "verbose": False, "cleanup": False}}
+            "jit_options": {"compiler": COMPILER, "flags": list(flags()), "verbose": False, "cleanup": False}}
 
 
 @contextlib.contextmanager
@@ -137,7 +172,7 @@ def cache_key(vm: ca.Function) -> str | None:
     if ident is None:
         return None
     h = hashlib.sha256()
-    for part in (_TAG, ca.__version__, ident, " ".join(FLAGS)):
+    for part in (_TAG, ca.__version__, ident, " ".join(flags())):
         h.update(part.encode() + b"\0")
     h.update(vm.serialize().encode())
     return h.hexdigest()
