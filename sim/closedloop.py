@@ -183,11 +183,16 @@ class ClosedLoop:
                                    [ca.cse(ca.vertcat(*[out[k] for k in names], model.tip(q)))],
                                    ["x", "theta", "r", "rd", "rdd", "d", "n"], ["y"])
         # the run's grid outputs, the disturbance d(t) among them, in one vectorised pass over the grid
-        # (sim.vectorized: the virtual machine's values to the last bit, ÷ 4-5 in time for n ≥ 3)
+        # (sim.vectorized: the virtual machine's values to the last bit, ÷ 4-5 in time for n ≥ 3); one output per
+        # array of a run (e, s, ṡ, u, K, the end effector, d), cut from the one stacked expression (the same
+        # instructions), so that each is written straight into its own array
         pd = ca.SX.sym("pd", nd)
         dt = self.disturbance.expression(t, pd)
+        stacked = ca.densify(ca.cse(ca.vertcat(self.outputs(x, th, rs, rds, rdds, dt, ns), dt)))
+        rows = [n] * len(names) + [self.outputs.size_out(0)[0] - n * len(names), n]
+        self._grid_names = (*names, "ee", "d")
         grid = ca.Function("grid", [x, t, rs, rds, rdds, ns, th, pd],
-                           [ca.densify(ca.cse(ca.vertcat(self.outputs(x, th, rs, rds, rdds, dt, ns), dt)))])
+                           ca.vertsplit(stacked, np.cumsum([0, *rows]).tolist()))
         self._reference = ref.evaluate(self.tgrid)
         self._grid = self._grid_pass(grid)
         self.rhs = ca.Function("rhs", [t, x, p], [dae["ode"]], ["t", "x", "p"], ["xdot"])
@@ -199,16 +204,16 @@ class ClosedLoop:
         return self.builds["integrator"].how != "vm"
 
     def _grid_pass(self, grid: ca.Function):
-        """``evaluate(noise, theta, pd) -> Y``: ``grid`` at every point of the output grid in one call, on the
-        states of the last run (the integrator's buffer), with the noise samples (N, 2n) (None: none), the
-        parameters θ and the disturbance's; ``Y`` (N, rows) is the pass's own buffer, overwritten by the next.
+        """``evaluate(noise, theta, pd) -> outputs``: ``grid`` at every point of the output grid in one call, on
+        the states of the last run (the integrator's buffer), with the noise samples (N, 2n) (None: none), the
+        parameters θ and the disturbance's; each output a new C-ordered (N, rows) array (a run's own).
 
         Compiled as one C loop over the grid when the loop compiles (θ and the disturbance's parameters are the
         same at every point), else vectorised in NumPy (:class:`~sim.vectorized.Vectorized`)."""
         N, nx = self._X.shape
         refs = [np.ascontiguousarray(self._reference[k], dtype=float) for k in ("r", "rdot", "rddot")]
         if self._compile:
-            mapped = grid.map(N, [False] * 6 + [True] * 2, [False])
+            mapped = grid.map(N, [False] * 6 + [True] * 2, [False] * grid.n_out())
             args = mapped.mx_in()
             vm = ca.Function(f"{self._fname}_grid", args, mapped.call(args))
             self.builds["grid"] = built = compiled.compiled(
@@ -220,15 +225,18 @@ class ClosedLoop:
                 # copy, no transpose per run) and the constant inputs are bound once
                 ins = [self._X, self.tgrid.copy(), *refs, np.zeros((N, nx)), np.zeros(fun.nnz_in(6)),
                        np.zeros(fun.nnz_in(7))]
-                out = np.zeros((N, fun.size_out(0)[0]))
-                buffer, run = bind(fun, dict(zip(fun.name_in(), ins, strict=True)), {fun.name_out(0): out})
+                buffer, run = bind(fun, dict(zip(fun.name_in(), ins, strict=True)), {})
 
                 def evaluate(noise, theta, pd):
                     if noise is not None:
                         ins[5][:] = noise
                     ins[6][:], ins[7][:] = theta, pd
+                    # the outputs go straight into new arrays, the run's own: no copy out of a shared buffer
+                    outs = [np.empty((N, fun.size_out(k)[0])) for k in range(fun.n_out())]
+                    for k, a in enumerate(outs):
+                        buffer.set_res(k, memoryview(a))
                     run()
-                    return out
+                    return outs
                 evaluate.fun, evaluate.buffer = grid, buffer  # the buffer must outlive the evaluations
                 return evaluate
         self.builds["grid"] = compiled.Compiled(grid, "vm", "vectorised in NumPy (sim.vectorized)")
@@ -237,10 +245,10 @@ class ClosedLoop:
         zeros = np.zeros((nx, N))
 
         def evaluate(noise, theta, pd):
-            Y = np.zeros((grid.nnz_out(0), N))
+            outs = [np.zeros((grid.nnz_out(k), N)) for k in range(grid.n_out())]
             vec([np.ascontiguousarray(self._X.T), *rows, zeros if noise is None else np.ascontiguousarray(noise.T),
-                 theta, pd], [Y])
-            return Y.T
+                 theta, pd], outs)
+            return [np.ascontiguousarray(a.T) for a in outs]
         evaluate.fun = grid
         return evaluate
 
@@ -317,15 +325,11 @@ class ClosedLoop:
         nd = self.disturbance.n_params
         th = self._ntheta
         ns = p[th + nd:].reshape(self.tgrid.size, 2 * n) if self.noisy else None
-        Y = self._grid(ns, p[:th], p[th:th + nd])  # (N, rows), on the states just written
         arrays = {"t": self.tgrid.copy(), "q": self._X[:, :n].copy(), "qdot": self._X[:, n:].copy(),
                   "r": refs["r"].copy(), "rdot": refs["rdot"].copy(), "rddot": refs["rddot"].copy(),
                   "ee_ref": refs["p"].copy()}
-        at = 0
-        for k in (*self._output_names, "ee", "d"):
-            rows = Y.shape[1] - at - n if k == "ee" else n  # the end effector: every row before d's n
-            arrays[k] = Y[:, at:at + rows].copy()
-            at += rows
+        # e, s, ṡ, u, K, ee, d: each (N, rows), on the states just written
+        arrays.update(zip(self._grid_names, self._grid(ns, p[:th], p[th:th + nd]), strict=True))
         return RunResult(self.law.name, self.ref.trajectory.name, pt.masses().copy(), arrays,
                          INE=float(Q[0]), INU=float(Q[1]), INU_L2=math.sqrt(float(Q[2])),
                          stats={k: int(stats[k]) for k in _STATS if k in stats}, point=pt)
