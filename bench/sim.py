@@ -11,7 +11,8 @@
    Each CasADi figure three ways (:mod:`sim.compiled`): the virtual machine (``compile=False``), compiled with a
    warm cache (the per-run cost once the loop is built), and cold: building the loop with an empty cache (the
    compilation) plus its first run, against one scipy run. The cache is a fresh temporary folder
-   (``SMC_VERIFY_CACHE``), so cold is cold.
+   (``SMC_VERIFY_CACHE``), so cold is cold. Then the compiled whole run by part (:func:`parts`): the model
+   functions CVODES calls, CVODES and CasADi around them, the grid outputs, the rest.
 2. Batch mode: ``simulate_batch`` on random points of the box (CasADi ``map`` with threads) for n = 2..6, runs/s,
    against the same points one by one with full outputs (the virtual machine and compiled).
 
@@ -32,6 +33,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -42,6 +44,7 @@ from sim_fixture import chain_gains_certificate  # noqa: E402
 
 from sim import ClosedLoop, control_law, reference  # noqa: E402
 from sim.cases import point_at, points  # noqa: E402
+from sim.closedloop import bind  # noqa: E402
 from sim.crosscheck import joint_reference as circle_joint_reference  # noqa: E402
 from verify.chain import ChainModel  # noqa: E402
 from verify.gains import gain_law  # noqa: E402
@@ -139,6 +142,45 @@ def best(funs, reps: int) -> list[float]:
     return [min(t) for t in times]
 
 
+def parts(loop: ClosedLoop, point, reps: int) -> str:
+    """Where a compiled whole run goes (ms), each part timed on its own (:func:`best`): the integration, split
+    into the model functions CVODES calls (calls per run × the cost of one call, measured from here less that of
+    calling a function that does nothing) and the rest (CVODES' own stepping and linear algebra, CasADi's calls
+    into it, the output grid's interpolation); the grid outputs (one compiled C loop); the rest of
+    :meth:`ClosedLoop.simulate` (Python, copies). Beside it, what CasADi's timing of every call costs: it reads
+    the process's CPU clock (a system call, ``clock()``) at the start and end of each, whatever ``record_time``
+    says, estimated as two calls of ``time.process_time`` (the same clock) per call."""
+    p = loop.parameters(point)
+    th, nd, N = loop._ntheta, loop.disturbance.n_params, loop.tgrid.size
+    noise = p[th + nd:].reshape(N, 2 * loop.n) if loop.noisy else None
+    loop._x0_in[:], loop._p_in[:] = loop.x0, p
+    names = ("daeF", "quadF", "jacF")
+    loop._integrate()
+    before = loop._ibuf.stats()
+    loop._integrate()
+    after = loop._ibuf.stats()
+    calls = {f: after[f"n_call_{f}"] - before[f"n_call_{f}"] for f in names}
+    x = loop._X[N // 2].copy()  # a state of the run
+    nop = ca.Function("nop", [ca.SX.sym("x")], [ca.SX(0)])
+    bound = [bind(nop, {}, {})]
+    for f in names:
+        fun = loop.integrator.get_function(f)
+        bound.append(bind(fun, {"x": x, "p": p}, {k: np.zeros(fun.nnz_out(k)) for k in fun.name_out()}))
+    per = [t / 200 for t in best([lambda ev=ev: [ev() for _ in range(200)] for _, ev in bound], reps)]
+    model = {f: calls[f] * (t - per[0]) for f, t in zip(names, per[1:], strict=True)}
+    t_int, t_grid, t_whole, t_clock = best([loop._integrate, lambda: loop._grid(noise, p[:th], p[th:th + nd]),
+                                            lambda: loop.simulate(point),
+                                            lambda: [time.process_time() for _ in range(1000)]], reps)
+    timers = 2 * sum(calls.values()) * t_clock / 1000
+    ms = 1e3
+    return (f"whole run {t_whole * ms:.2f} ms = integration {t_int * ms:.2f} (model functions "
+            + ", ".join(f"{f} {calls[f]} x {(t - per[0]) * 1e6:.2f} us = {model[f] * ms:.2f}"
+                        for f, t in zip(names, per[1:], strict=True))
+            + f"; CVODES and CasADi around them {(t_int - sum(model.values())) * ms:.2f}, of which CasADi's timing "
+            f"of each call ~{timers * ms:.2f}) + grid outputs {t_grid * ms:.2f} + the rest "
+            f"{(t_whole - t_int - t_grid) * ms:.2f}")
+
+
 def one_run(n: int, reps: int) -> None:
     spec, vm, point, ref_fn, gains, build_vm = setup(n, compile=False)
     _, cold, _, _, _, build_cold = setup(n, compile=True)  # an empty cache: compiles
@@ -168,6 +210,7 @@ def one_run(n: int, reps: int) -> None:
     t_same, = best([lambda: scipy_same_model(vm, p, sim.rtol, sim.atol)], max(1, reps // 3))
     diff_same = np.abs(np.hstack([res.arrays["q"], res.arrays["qdot"]]) - same.y.T).max()
     t_cold = build_cold[1] + first_cold
+    where = parts(loop, point, reps) if loop.compiled else ""
     print(f"n = {n}: {loop.name} at {point.name}, {loop.tgrid.size} outputs, rtol = {sim.rtol:g}, atol = {sim.atol:g}; "
           f"build: virtual machine {build_vm[0]:.2f} s, compiling {build_cold[1]:.2f} s CPU ({build_cold[0]:.2f} s "
           f"wall), from the cache {build_warm[1]:.2f} s CPU; compiled run equals the virtual machine's to the last "
@@ -183,6 +226,8 @@ def one_run(n: int, reps: int) -> None:
           f"{t_same / t_whole_vm:.1f}x, compiled warm {t_same / t_whole:.1f}x (target >= 30x), cold (compile + "
           f"first run) {t_same / t_cold:.2f}x, first run of a process with a warm cache (load + run) "
           f"{t_same / (build_warm[1] + first_warm):.1f}x", flush=True)
+    if where:
+        print(f"  compiled, by part: {where}", flush=True)
 
 
 def batch(n: int, samples: int, threads: int) -> None:
