@@ -143,13 +143,15 @@ def best(funs, reps: int) -> list[float]:
 
 
 def parts(loop: ClosedLoop, point, reps: int) -> str:
-    """Where a compiled whole run goes (ms), each part timed on its own (:func:`best`): the integration, split
+    """Where a compiled whole run goes (ms), each part timed on its own (:func:`best` of ``3 reps``: the parts are
+    differences of small times): the integration, split
     into the model functions CVODES calls (calls per run × the cost of one call, measured from here less that of
     calling a function that does nothing) and the rest (CVODES' own stepping and linear algebra, CasADi's calls
     into it, the output grid's interpolation); the grid outputs (one compiled C loop); the rest of
     :meth:`ClosedLoop.simulate` (Python, copies). Beside it, what CasADi's timing of every call costs: it reads
     the process's CPU clock (a system call, ``clock()``) at the start and end of each, whatever ``record_time``
     says, estimated as two calls of ``time.process_time`` (the same clock) per call."""
+    reps *= 3
     p = loop.parameters(point)
     th, nd, N = loop._ntheta, loop.disturbance.n_params, loop.tgrid.size
     noise = p[th + nd:].reshape(N, 2 * loop.n) if loop.noisy else None
