@@ -35,10 +35,11 @@ but e.g. aarch64), which changes the last bits; with contraction off every opera
 machine, and the C library's sin, cos, tanh are the same calls, so the compiled functions return the virtual
 machine's values to the last bit (tested). ``-mavx`` only changes how the same IEEE operations are encoded (VEX;
 it enables no fused multiply-add): on x86-64 the C library runs its AVX/FMA variants of sin, cos and tanh, and
-legacy-SSE code around those calls pays for every switch between the two encodings (``bench/sim.py``, n = 6: the
-grid outputs 2.3-3.9 → 1.7-1.8 ms, the integration −1 to −9 %; ``-mno-vzeroupper`` makes it 8.5 ms). Whether the host
-has AVX is the compiler's own answer (``-march=native`` predefines ``__AVX__``), and the flags are part of the
-key, so a cache shared with a machine without AVX never hands it such a library.
+legacy-SSE code around those calls pays for every switch between the two encodings (measured on a 6-joint loop,
+the same code compiled both ways and timed in turns: the grid outputs 2.3-3.9 → 1.7-1.8 ms, the integration −1 to
+−9 %; with ``-mno-vzeroupper`` the grid takes 8.5 ms). Whether the host has AVX is the compiler's own answer
+(``-march=native`` predefines ``__AVX__``), and the flags are part of the key, so a cache shared with a machine
+without AVX never hands it such a library.
 """
 
 from __future__ import annotations
