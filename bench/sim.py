@@ -150,7 +150,8 @@ def parts(loop: ClosedLoop, point, reps: int) -> str:
     into it, the output grid's interpolation); the grid outputs (one compiled C loop); the rest of
     :meth:`ClosedLoop.simulate` (Python, copies). Beside it, what CasADi's timing of every call costs: it reads
     the process's CPU clock (a system call, ``clock()``) at the start and end of each, whatever ``record_time``
-    says, estimated as two calls of ``time.process_time`` (the same clock) per call."""
+    says, estimated as two calls of ``time.process_time`` (the same clock) per call. The parts are differences
+    of minima taken apart, so under a heavy load they need not add up (a negative rest is that noise)."""
     reps *= 3
     p = loop.parameters(point)
     th, nd, N = loop._ntheta, loop.disturbance.n_params, loop.tgrid.size
