@@ -183,16 +183,18 @@ class ClosedLoop:
                                    [ca.cse(ca.vertcat(*[out[k] for k in names], model.tip(q)))],
                                    ["x", "theta", "r", "rd", "rdd", "d", "n"], ["y"])
         # the run's grid outputs, the disturbance d(t) among them, in one vectorised pass over the grid
-        # (sim.vectorized: the virtual machine's values to the last bit, ÷ 4-5 in time for n ≥ 3)
+        # (sim.vectorized: the virtual machine's values to the last bit, ÷ 4-5 in time for n ≥ 3); one output per
+        # array of a run (e, s, ṡ, u, K, the end effector, d), cut from the one stacked expression (the same
+        # instructions), so that each is written straight into its own array
         pd = ca.SX.sym("pd", nd)
         dt = self.disturbance.expression(t, pd)
+        stacked = ca.densify(ca.cse(ca.vertcat(self.outputs(x, th, rs, rds, rdds, dt, ns), dt)))
+        rows = [n] * len(names) + [self.outputs.size_out(0)[0] - n * len(names), n]
+        self._grid_names = (*names, "ee", "d")
         grid = ca.Function("grid", [x, t, rs, rds, rdds, ns, th, pd],
-                           [ca.densify(ca.cse(ca.vertcat(self.outputs(x, th, rs, rds, rdds, dt, ns), dt)))])
-        self._grid = self._grid_pass(grid)
+                           ca.vertsplit(stacked, np.cumsum([0, *rows]).tolist()))
         self._reference = ref.evaluate(self.tgrid)
-        # the grid inputs that are the same in every run, as rows (CasADi's column-major (rows, N))
-        self._grid_rows = [self.tgrid[None, :], *(np.ascontiguousarray(self._reference[k].T)
-                                                  for k in ("r", "rdot", "rddot"))]
+        self._grid = self._grid_pass(grid)
         self.rhs = ca.Function("rhs", [t, x, p], [dae["ode"]], ["t", "x", "p"], ["xdot"])
         self.x0 = np.concatenate([np.asarray(ref.q0, dtype=float).reshape(n), np.zeros(n)])  # at rest at r(0)
 
@@ -202,12 +204,16 @@ class ClosedLoop:
         return self.builds["integrator"].how != "vm"
 
     def _grid_pass(self, grid: ca.Function):
-        """``grid`` at every point of the output grid in one call, ``(inputs, outputs)`` as for
-        :class:`~sim.vectorized.Vectorized`: compiled as one C loop over the grid when the loop compiles (the
-        parameters θ and the disturbance's are the same at every point), else vectorised in NumPy."""
-        N = self.tgrid.size
+        """``evaluate(noise, theta, pd) -> outputs``: ``grid`` at every point of the output grid in one call, on
+        the states of the last run (the integrator's buffer), with the noise samples (N, 2n) (None: none), the
+        parameters θ and the disturbance's; each output a new C-ordered (N, rows) array (a run's own).
+
+        Compiled as one C loop over the grid when the loop compiles (θ and the disturbance's parameters are the
+        same at every point), else vectorised in NumPy (:class:`~sim.vectorized.Vectorized`)."""
+        N, nx = self._X.shape
+        refs = [np.ascontiguousarray(self._reference[k], dtype=float) for k in ("r", "rdot", "rddot")]
         if self._compile:
-            mapped = grid.map(N, [False] * 6 + [True] * 2, [False])
+            mapped = grid.map(N, [False] * 6 + [True] * 2, [False] * grid.n_out())
             args = mapped.mx_in()
             vm = ca.Function(f"{self._fname}_grid", args, mapped.call(args))
             self.builds["grid"] = built = compiled.compiled(
@@ -215,20 +221,36 @@ class ClosedLoop:
             if built.how != "vm":
                 fun = built.function
                 # CasADi is column-major: the (rows, N) matrix of an input is the C-ordered (N, rows) array, the
-                # transpose of the (rows, N) layout Vectorized takes, so inputs and output are copied across
-                ins = [np.zeros(fun.nnz_in(k) if k >= 6 else (N, fun.size_in(k)[0])) for k in range(fun.n_in())]
-                out = np.zeros((N, fun.size_out(0)[0]))
-                buffer, run = bind(fun, dict(zip(fun.name_in(), ins, strict=True)), {fun.name_out(0): out})
+                # layout of the integrator's states and of the reference, so both are read where they are (no
+                # copy, no transpose per run) and the constant inputs are bound once
+                ins = [self._X, self.tgrid.copy(), *refs, np.zeros((N, nx)), np.zeros(fun.nnz_in(6)),
+                       np.zeros(fun.nnz_in(7))]
+                buffer, run = bind(fun, dict(zip(fun.name_in(), ins, strict=True)), {})
 
-                def evaluate(inputs, outputs):
-                    for buf, a in zip(ins, inputs, strict=True):
-                        np.copyto(buf, a if buf.ndim == 1 else np.asarray(a).reshape(-1, N).T)
+                def evaluate(noise, theta, pd):
+                    if noise is not None:
+                        ins[5][:] = noise
+                    ins[6][:], ins[7][:] = theta, pd
+                    # the outputs go straight into new arrays, the run's own: no copy out of a shared buffer
+                    outs = [np.empty((N, fun.size_out(k)[0])) for k in range(fun.n_out())]
+                    for k, a in enumerate(outs):
+                        buffer.set_res(k, memoryview(a))
                     run()
-                    np.copyto(outputs[0], out.T)
+                    return outs
                 evaluate.fun, evaluate.buffer = grid, buffer  # the buffer must outlive the evaluations
                 return evaluate
         self.builds["grid"] = compiled.Compiled(grid, "vm", "vectorised in NumPy (sim.vectorized)")
-        return Vectorized(grid, N, fixed=[6, 7])
+        vec = Vectorized(grid, N, fixed=[6, 7])
+        rows = [self.tgrid[None, :], *(np.ascontiguousarray(r.T) for r in refs)]  # Vectorized takes (rows, N)
+        zeros = np.zeros((nx, N))
+
+        def evaluate(noise, theta, pd):
+            outs = [np.zeros((grid.nnz_out(k), N)) for k in range(grid.n_out())]
+            vec([np.ascontiguousarray(self._X.T), *rows, zeros if noise is None else np.ascontiguousarray(noise.T),
+                 theta, pd], outs)
+            return [np.ascontiguousarray(a.T) for a in outs]
+        evaluate.fun = grid
+        return evaluate
 
     def point(self, where) -> Point:
         """A :class:`~sim.cases.Point` as is, or masses (n,) with every other parameter nominal."""
@@ -297,23 +319,17 @@ class ClosedLoop:
             pt.name == "masses" else f"{self.name} at case {pt.name!r}"
         self._x0_in[:], self._p_in[:] = x0, p
         self._checked(self._integrate, (self._X, self._Q), p, where, x0)
-        X, Q = np.ascontiguousarray(self._X.T), self._Q[-1]  # the states as rows (2n, N); the quadratures at tf
+        Q = self._Q[-1]  # the quadratures at tf
         stats = self._ibuf.stats()
         refs = self._reference
         nd = self.disturbance.n_params
         th = self._ntheta
-        N = self.tgrid.size
-        ns = p[th + nd:].reshape(N, 2 * n).T if self.noisy else np.zeros((2 * n, N))
-        Y = np.zeros((self._grid.fun.nnz_out(0), N))
-        self._grid([X, *self._grid_rows, ns, p[:th], p[th:th + nd]], [Y])
+        ns = p[th + nd:].reshape(self.tgrid.size, 2 * n) if self.noisy else None
         arrays = {"t": self.tgrid.copy(), "q": self._X[:, :n].copy(), "qdot": self._X[:, n:].copy(),
                   "r": refs["r"].copy(), "rdot": refs["rdot"].copy(), "rddot": refs["rddot"].copy(),
                   "ee_ref": refs["p"].copy()}
-        at = 0
-        for k in (*self._output_names, "ee", "d"):
-            rows = Y.shape[0] - at - n if k == "ee" else n  # the end effector: every row before d's n
-            arrays[k] = np.ascontiguousarray(Y[at:at + rows].T)
-            at += rows
+        # e, s, ṡ, u, K, ee, d: each (N, rows), on the states just written
+        arrays.update(zip(self._grid_names, self._grid(ns, p[:th], p[th:th + nd]), strict=True))
         return RunResult(self.law.name, self.ref.trajectory.name, pt.masses().copy(), arrays,
                          INE=float(Q[0]), INU=float(Q[1]), INU_L2=math.sqrt(float(Q[2])),
                          stats={k: int(stats[k]) for k in _STATS if k in stats}, point=pt)
