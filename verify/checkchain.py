@@ -466,14 +466,14 @@ def _upper_mat(M: arb_mat, n: int) -> arb_mat:
     return arb_mat([[_upper(M[i, j]) for j in range(n)] for i in range(n)])
 
 
-def _derivative_bound(Yc, dYc, d2Y, G, Y, dMo, dq, pi0, n: int, iterations: int = 30):
+def _derivative_bound(Yc, dYc, d2Y, G, Y, dMo, dq, pi0, n: int):
     """Uppers x[v][k] ≥ |∂A_k/∂q_v| over Q (A_k = Mo⁻¹Y_k), or None, by a preconditioned mean-value form.
 
     With a point C ≈ Mo(q_c)⁻¹ and R(q) = I − C·Mo(q), Mo·∂_vA_k = ∂_vY_k − ∂_vMo·A_k gives
     ∂_vA_k = C(∂_vY_k − ∂_vMo·A_k) + R·∂_vA_k at every q of Q, and the first term lies in its value at q_c
     plus Σ_u (C·∂²_uvY_k − (C·∂²_uvMo)·A_k − (C·∂_vMo)·∂_uA_k)(Q)·(Q_u − q_c,u) (mean-value theorem). In absolute
     values: x ≤ b + K x with b_vk = |C(∂_vY_k − ∂_vMo·A_k)(q_c)| + Σ_u h_u|C·∂²_uvY_k − (C·∂²_uvMo)·A_k|(Q) and
-    (K x)_vk = |R|x_vk + Σ_u h_u|C·∂_vMo|x_uk, K ≥ 0. A candidate y > 0 (floats, by iteration) with b + K y < y,
+    (K x)_vk = |R|x_vk + Σ_u h_u|C·∂_vMo|x_uk, K ≥ 0. A candidate y > 0 (floats, :func:`_candidate`) with b + K y < y,
     checked in arb, gives ρ(K) < 1 (Collatz–Wielandt), so ρ(|R|) < 1, Mo is nonsingular on Q and x is finite, and
     then (I − K)x ≤ b gives x ≤ (I − K)⁻¹b ≤ y: x ≤ b + K y. ``G`` encloses Mo⁻¹ over Q, ``Y``, ``dMo``, ``d2Y``
     over Q; ``Yc``, ``dYc`` at q_c; ``dq`` balls around 0 containing Q − q_c.
@@ -504,12 +504,8 @@ def _derivative_bound(Yc, dYc, d2Y, G, Y, dMo, dq, pi0, n: int, iterations: int 
     if not np.all(np.isfinite(bf)):
         return None
     Rf, Kf, hf = floats(Rbar), np.array([floats(Kv) for Kv in K]), np.array([float(x) for x in h])
-    y = np.zeros_like(bf)
-    with np.errstate(all="ignore"):
-        for _ in range(iterations):
-            y = bf + Rf @ y + np.einsum("vij,ukjl,u->vkil", Kf, y, hf)
-        cand = y * (1 + 2.0**-30) + 2.0**-1000
-    if not np.all(np.isfinite(cand)):
+    cand = _candidate(bf, Rf, Kf, hf)
+    if cand is None:
         return None
     Y_ = [[arb_mat(cand[v, k].tolist()) for k in range(p)] for v in range(d)]
     out = [[None] * p for _ in range(d)]
@@ -523,6 +519,28 @@ def _derivative_bound(Yc, dYc, d2Y, G, Y, dMo, dq, pi0, n: int, iterations: int 
                 return None
             out[v][k] = s
     return out
+
+
+def _candidate(bf, Rf, Kf, hf):
+    """A float y > 0 with b + K y < y by a margin, for :func:`_derivative_bound` (the test in arb decides).
+
+    K maps the d derivatives of each column alike: on (x_1, ..., x_d)[:, column] it is the dn × dn matrix with
+    blocks δ_vu|R| + h_u|C·∂_vMo|. y = (I − K)⁻¹(b(1 + ε) + δ·1) with ε = 2⁻³⁰ and δ = 2⁻²⁰·max b + 2⁻¹⁰⁰⁰ has
+    y − (b + Ky) = εb + δ·1 > 0 in every entry, also where b is exactly 0 and (Ky) is not (a structurally zero
+    ∂Y_k), where y·(1 + ε) alone leaves no margin: on a 4-link arm that failed the test on most boxes (each then
+    bisected 7 to 131 times). The solve is only a candidate; singular or not finite gives None.
+    """
+    d, p, n, _ = bf.shape
+    K = (np.einsum("vu,ij->viuj", np.eye(d), Rf) + Kf[:, :, None, :] * hf[None, None, :, None]).reshape(d * n, d * n)
+    rhs = np.moveaxis(bf, 1, 2).reshape(d * n, p * n) * (1 + 2.0**-30) + (2.0**-20 * float(np.max(bf)) + 2.0**-1000)
+    with np.errstate(all="ignore"):
+        try:
+            y = np.linalg.solve(np.eye(d * n) - K, rhs)
+        except np.linalg.LinAlgError:
+            return None
+    if not (np.all(np.isfinite(y)) and np.all(y > 0)):
+        return None
+    return np.moveaxis(y.reshape(d, n, p, n), 2, 1)
 
 
 def _sandwich(P, G, Y, dY, dMo, dq, dpi, n: int, iterations: int = 40, derivative=None):
@@ -567,18 +585,27 @@ def _sandwich(P, G, Y, dY, dMo, dq, dpi, n: int, iterations: int = 40, derivativ
     def finite(U):
         return all(U[i, j].is_finite() for i in range(n) for j in range(n))
 
-    U = Pm
+    # The candidate: the fixed point of φ with P raised by 2⁻³⁰·P + 2⁻²⁰·max P + 2⁻¹⁰⁰⁰, which exceeds φ there in
+    # every entry (U·(1 + ε) at φ's own fixed point has no margin where P is 0 and the rest is not: most boxes of
+    # a 4-link arm). φ is monotone and U starts at P̃ ≤ φ̃(P̃), so the iterates increase; once they stop moving
+    # (relative 2⁻⁴⁰) the candidate is as good as after all iterations. Only the test φ(cand) < cand proves.
+    top = max((Pm[i, j].upper() for i in range(n) for j in range(n)), default=arb(0))
+    lift = top * arb(2.0**-20) + arb(2.0**-1000)
+    Pt = _upper_mat(Pm * arb(1 + 2.0**-30) + arb_mat([[lift] * n for _ in range(n)]), n)
+
+    def phi_t(U):
+        return _upper_mat(phi(U) - Pm + Pt, n)
+
+    U = Pt
     for _ in range(iterations):
-        V = phi(U)
+        V = phi_t(U)
         if not finite(V):
             return None
-        # φ is monotone and U starts at P ≤ φ(P), so the iterates increase; once they stop moving (relative
-        # 2⁻⁴⁰) the candidate below is as good as after all iterations. Only the test φ(cand) < cand proves.
         done = all(V[i, j] <= U[i, j] * arb(1 + 2.0**-40) for i in range(n) for j in range(n))
         U = V
         if done:
             break
-    cand = _upper_mat(U * arb(1 + 2.0**-30) + arb(2.0**-1000), n)
+    cand = _upper_mat(U, n)
     F = phi(cand)
     if not (finite(F) and all(F[i, j] < cand[i, j] for i in range(n) for j in range(n))):
         return None

@@ -788,14 +788,15 @@ def _derivative_bound(basis, qlo, qhi, Yp, dY, rad, A, crude):
 
     x = np.where(np.isfinite(crude), crude, _INF)
     x = np.minimum(x, step(x))
-    y = _up(_up(_fixed_point(b, Rbar[:, 0], KdMo[:, :, 0], rad) * (1.0 + 1e-6)) + 1e-300)
+    y = _up(_fixed_point(b, Rbar[:, 0], KdMo[:, :, 0], rad))
     sy = step(y)
     proved = np.all(np.isfinite(y) & (sy < y), axis=(1, 2, 3, 4))
     return np.minimum(x, np.where(proved[:, None, None, None, None], sy, _INF))
 
 
 def _fixed_point(b, Rbar, KdMo, rad):
-    """A float candidate y ≈ (I − K)⁻¹b ≥ 0 for the bootstrap of :func:`_derivative_bound`, (B, d, p, n, n).
+    """A float candidate y ≈ (I − K)⁻¹b̃ > 0 (b̃ = b slightly raised) for the bootstrap of
+    :func:`_derivative_bound`, (B, d, p, n, n).
 
     K acts on the d derivatives of each column of each A_k alike: on z = (x_1, ..., x_d)[:, c] ∈ R^{dn} it is
     the dn × dn matrix with blocks δ_ij|R| + ρ_j|C·∂_iMo|, so one batched solve with all p·n columns as right-hand
@@ -806,7 +807,11 @@ def _fixed_point(b, Rbar, KdMo, rad):
     B, d, p, n, _ = b.shape
     K = np.einsum("ij,bmk->bimjk", np.eye(d), Rbar) + KdMo[:, :, :, None, :] * rad[:, None, None, :, None]
     IK = np.eye(d * n) - K.reshape(B, d * n, d * n)
-    rhs = np.moveaxis(b, 2, 3).reshape(B, d * n, p * n)
+    # b raised by 1e-6·(b + max b) (+ 1e-300): y − (b + Ky) is then > 0 in every entry, also where b is 0 and Ky
+    # is not (a structurally zero ∂Y_k), where y·(1 + ε) at the fixed point of b itself has no margin
+    with np.errstate(all="ignore"):
+        rhs = np.moveaxis(b, 2, 3).reshape(B, d * n, p * n)
+        rhs = rhs * (1 + 1e-6) + (1e-6 * np.max(rhs, axis=(1, 2), keepdims=True) + 1e-300)
     ok = np.all(np.isfinite(IK), axis=(1, 2)) & np.all(np.isfinite(rhs), axis=(1, 2))
     y = np.full_like(rhs, _INF)
     idx = np.flatnonzero(ok)
@@ -819,7 +824,7 @@ def _fixed_point(b, Rbar, KdMo, rad):
                     y[k] = np.linalg.solve(IK[k], rhs[k])
                 except np.linalg.LinAlgError:
                     pass
-    y = np.where(np.isnan(y), _INF, np.maximum(y, 0.0))  # y > 0 is what the test needs (added after)
+    y = np.where(np.isnan(y), _INF, np.maximum(y, 1e-300))  # y > 0 is what the test needs
     return np.moveaxis(y.reshape(B, d, n, p, n), 3, 2)
 
 
@@ -873,10 +878,13 @@ def _product_mean_value(basis, Y, dY, rad, plo, phi, point, upper, G, iterations
     D = np.stack(D, axis=1)  # (B, d, n, n)
     P = point["delta_G_M_o"]
     with np.errstate(all="ignore"):
-        U = P
+        # the candidate: the fixed point of φ with P raised by 1e-9·(P + max P) (+ 1e-300), which is > φ there
+        # in every entry; U·(1 + 1e-9) at φ's own fixed point has no margin where P is 0 and the rest is not
+        Pt = _up(_up(P * (1.0 + 1e-9)) + _up(1e-9 * np.max(P, axis=(1, 2), keepdims=True) + 1e-300))
+        U = Pt
         for _ in range(iterations):
-            U = _quadratic_step(P, D, rad, U)
-        cand = _up(_up(U * (1.0 + 1e-9)) + 1e-300)
+            U = _quadratic_step(Pt, D, rad, U)
+        cand = U
         good = np.all(np.isfinite(cand), axis=(1, 2)) & np.all(_quadratic_step(P, D, rad, cand) < cand, axis=(1, 2))
         boot = np.where(good[:, None, None], _quadratic_step(P, D, rad, cand), _INF)
         U = np.minimum(boot, upper["delta_G_M_o"])
