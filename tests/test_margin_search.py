@@ -57,8 +57,38 @@ def test_a_good_start_saves_probes(monkeypatch):
     assert counts[1.46] == 2 < counts[None]
 
 
-def test_the_hint_is_tau_over_the_spectral_radius():
-    B = np.array([[0.2, 0.1], [0.3, 0.4]])
-    assert margin.hint(B, 0.99) == pytest.approx(0.99 / 0.5)
-    assert margin.hint(np.array([[np.inf, 0.0], [0.0, 0.1]]), 0.99) is None
-    assert margin.hint(np.zeros((2, 2)), 0.99) is None
+def test_the_hint_is_where_the_attained_values_times_the_looseness_reach_tau():
+    """hint: κ·ρ(L(s)) = τ with L(s) the values at the witnesses with δπ scaled by s (checked by evaluating them
+    again) and κ = ρ(B̄)/ρ(L(1)); a looser bound guesses lower; an infinite bound gives no guess."""
+    from types import SimpleNamespace
+
+    from verify.chain import inertia_basis
+    from verify.enclose import point_values
+
+    basis = inertia_basis(SPEC.arm, SPEC.uncertainty)
+    n, rng = SPEC.arm.n, np.random.default_rng(3)
+    q = np.array(SPEC.uncertainty.q)
+    W = np.hstack([rng.uniform(q[:, 0], q[:, 1], (n * n, n - 1)),
+                   rng.choice([-1.0, 1.0], (n * n, len(basis.pi_radius))) * basis.pi_radius])
+    idx = np.arange(n * n)
+
+    def L(s):
+        v = point_values(basis, W[:, :n - 1], s * W[:, n - 1:])["delta_G_M_o"]
+        return np.abs(v[idx, idx // n, idx % n]).reshape(n, n)
+
+    rho = lambda A: float(np.max(np.abs(np.linalg.eigvals(A))))  # noqa: E731
+    entries = [[SimpleNamespace(witness=W[i * n + j]) for j in range(n)] for i in range(n)]
+    guesses = []
+    s_max = margin._largest_scale(SPEC) * (1 - 1e-9)  # the payload's ±20 %: 5
+    bound = SimpleNamespace(upper=L(1.0), lower=L(1.0), entries=entries)
+    assert rho(L(s_max)) < 0.99 and margin.hint(SPEC, "product", bound, 0.99) == s_max  # never reached: the end
+    for kappa in (1.5, 2.0, 3.0):
+        bound = SimpleNamespace(upper=kappa * L(1.0), lower=L(1.0), entries=entries)
+        s = margin.hint(SPEC, "product", bound, 0.99)
+        with np.errstate(all="ignore"):  # just above s, M may be singular (a mass at zero): ρ = inf, also ≥ τ
+            above = kappa * rho(L(s * (1 + 1e-12)))
+        assert kappa * rho(L(s)) < 0.99 <= above or np.isnan(above), (s, kappa)
+        guesses.append(s)
+    assert guesses[0] > guesses[1] > guesses[2] > 0
+    bound = SimpleNamespace(upper=np.full((n, n), np.inf), lower=L(1.0), entries=entries)
+    assert margin.hint(SPEC, "product", bound, 0.99) is None

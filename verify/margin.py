@@ -94,15 +94,46 @@ def _largest_scale(spec: Spec) -> float:
     return min(limits) if limits else math.inf
 
 
-def hint(upper, tau: float) -> float | None:
-    """τ/ρ(B̄): where the bound B̄ of the formulation's matrix at scale 1 would reach τ if it grew linearly with
-    the box (the linear term of B does; the rest grows faster, the bounds' slack less). None when B̄ has an
-    infinite entry or ρ(B̄) = 0: the search then starts from scale 1."""
-    B = np.asarray(upper, dtype=float)
-    if B.size == 0 or not np.all(np.isfinite(B)):
+def hint(spec: Spec, formulation: str, bound, tau: float) -> float | None:
+    """A guess of the margin from the main run's bound (a MatrixBound at scale 1) of the formulation's matrix.
+
+    L(s) = the matrix's values at the main run's witnesses with their δπ scaled by s (each entry at its own
+    witness: attained values, so ρ(L(s)) ≥ τ would refute s), and κ = ρ(B̄)/ρ(L(1)) ≥ 1, how far the engine's
+    bound sat above them at scale 1. The guess is the s where κ·ρ(L(s)) = τ: the bounds' looseness is assumed
+    to stay while the matrix itself grows as it does (faster than linearly: |ΔG·Mo| ≈ E + E²(I − E)⁻¹). On arm3
+    τ/ρ(B̄), which ignores that growth, guessed 1.56 where the margin is 1.45–1.475: three probes undecided on
+    the way down, each the whole box budget. None when B̄ or L(1) is not finite or zero (the search then starts
+    at 1). Floats only: it orders the probes and proves nothing.
+    """
+    from .chain import inertia_basis  # the producer's model (imported late: CasADi)
+    from .enclose import point_values
+
+    upper = np.asarray(bound.upper, dtype=float)
+    if upper.size == 0 or not np.all(np.isfinite(upper)):
         return None
-    rho = float(np.max(np.abs(np.linalg.eigvals(B))))
-    return tau / rho if rho > 0 else None
+    n = upper.shape[0]
+    basis = inertia_basis(spec.arm, spec.uncertainty)
+    W = np.array([np.ravel(e.witness) for row in bound.entries for e in row], dtype=float)  # (n², d + p)
+    d = W.shape[1] - len(basis.pi_nominal)
+    entry = np.arange(n * n)
+
+    def rho_at(s: float) -> float:
+        with np.errstate(all="ignore"):
+            vals = point_values(basis, W[:, :d], s * W[:, d:])[SOUND_BOUND[formulation]]
+        L = np.abs(vals[entry, entry // n, entry % n]).reshape(n, n)
+        return float(np.max(np.abs(np.linalg.eigvals(L)))) if np.all(np.isfinite(L)) else math.inf
+
+    rho_B, rho_L = float(np.max(np.abs(np.linalg.eigvals(upper)))), rho_at(1.0)
+    if not (math.isfinite(rho_L) and rho_L > 0 and rho_B > 0):
+        return None
+    kappa = max(rho_B / rho_L, 1.0)
+    lo, hi = 0.0, _largest_scale(spec) * (1 - 1e-9)
+    if kappa * rho_at(hi) < tau:
+        return hi
+    for _ in range(60):  # bisection on κ·ρ(L(s)) = τ (ρ(L(s)) grows with s)
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if kappa * rho_at(mid) < tau else (lo, mid)
+    return lo
 
 
 def scaling_margin(spec: Spec, formulation: str = "product", tol: float = 0.025,

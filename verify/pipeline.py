@@ -156,8 +156,8 @@ def certify_chain(
     }
     if with_max_uncertainty:
         say("maximal allowable uncertainty: scaling margin of the whole box")
-        tau = xi.safe_tau(spec)  # the search starts where the main bounds, grown linearly, would reach τ
+        tau = xi.safe_tau(spec)  # the search starts at a guess from the main bounds and their witnesses
         doc["max_uncertainty"] = {
-            f: margin.scaling_margin(spec, f, progress=say, start=margin.hint(result.bounds[b].upper, tau))
+            f: margin.scaling_margin(spec, f, progress=say, start=margin.hint(spec, f, result.bounds[b], tau))
             for f, b in xi.SOUND_BOUND.items()}
     return seal(doc)
