@@ -242,7 +242,7 @@ class BoxEvaluator:
             # ∂A_k/∂q bounded about q_c (the plain product G(Q)·(…) loses up to cond(Mo)² on a box)
             dYc = self._basis(qc, derivatives=True)[1]
             try:
-                x = _derivative_bound(Yc, dYc, self._second(Q), G, Y, dMo, dq, self.pi0, n)
+                x = _derivative_bound(Yc, dYc, self._second(Q), G, Y, dMo, dq, self.pi0, n, dY=dY)
             except ZeroDivisionError:
                 x = None
             sand = _sandwich(pt, G, Y, dY, dMo, dq, P, n, derivative=x)
@@ -466,7 +466,12 @@ def _upper_mat(M: arb_mat, n: int) -> arb_mat:
     return arb_mat([[_upper(M[i, j]) for j in range(n)] for i in range(n)])
 
 
-def _derivative_bound(Yc, dYc, d2Y, G, Y, dMo, dq, pi0, n: int):
+def _intersect(a: arb_mat, b: arb_mat, n: int) -> arb_mat:
+    """Entrywise intersection of two enclosures of the same matrix (both hold it, so it is never empty)."""
+    return arb_mat([[a[i, j].intersection(b[i, j]) for j in range(n)] for i in range(n)])
+
+
+def _derivative_bound(Yc, dYc, d2Y, G, Y, dMo, dq, pi0, n: int, dY=None):
     """Uppers x[v][k] ≥ |∂A_k/∂q_v| over Q (A_k = Mo⁻¹Y_k), or None, by a preconditioned mean-value form.
 
     With a point C ≈ Mo(q_c)⁻¹ and R(q) = I − C·Mo(q), Mo·∂_vA_k = ∂_vY_k − ∂_vMo·A_k gives
@@ -476,7 +481,10 @@ def _derivative_bound(Yc, dYc, d2Y, G, Y, dMo, dq, pi0, n: int):
     (K x)_vk = |R|x_vk + Σ_u h_u|C·∂_vMo|x_uk, K ≥ 0. A candidate y > 0 (floats, :func:`_candidate`) with b + K y < y,
     checked in arb, gives ρ(K) < 1 (Collatz–Wielandt), so ρ(|R|) < 1, Mo is nonsingular on Q and x is finite, and
     then (I − K)x ≤ b gives x ≤ (I − K)⁻¹b ≤ y: x ≤ b + K y. ``G`` encloses Mo⁻¹ over Q, ``Y``, ``dMo``, ``d2Y``
-    over Q; ``Yc``, ``dYc`` at q_c; ``dq`` balls around 0 containing Q − q_c.
+    over Q; ``Yc``, ``dYc`` at q_c; ``dq`` balls around 0 containing Q − q_c. With ``dY`` (∂Y_k/∂q_v over Q),
+    A_k over Q is narrowed by two Krawczyk steps A_k ∈ C·Y_k(Q) + R·A_k about q_c, with C·Y_k(Q) ⊂ C·Y_k(q_c) +
+    Σ_v (C·∂_vY_k)(Q)·(Q_v − q_c,v) (C multiplied in before widening), intersected with G·Y_k: the product G·Y_k
+    alone made the bound 1.9× (entrywise up to 15×) the producer's on boxes of a 4-link arm.
     """
     d, p = len(dq), len(Y)
     Mo_c = _sum(pi0, Yc, n)
@@ -487,6 +495,13 @@ def _derivative_bound(Yc, dYc, d2Y, G, Y, dMo, dq, pi0, n: int):
     for v in range(d):
         R = R - (C * dMo[v]) * dq[v]
     A = [G * Yk for Yk in Y]
+    if dY is not None:
+        for k in range(p):
+            CY = C * Yc[k]
+            for v in range(d):
+                CY = CY + (C * dY[v][k]) * dq[v]
+            for _ in range(2):
+                A[k] = _intersect(CY + R * A[k], A[k], n)
     Ac = [Gc * Yk for Yk in Yc]
     b = [[None] * p for _ in range(d)]
     for v in range(d):
@@ -543,7 +558,27 @@ def _candidate(bf, Rf, Kf, hf):
     return np.moveaxis(y.reshape(d, n, p, n), 2, 1)
 
 
-def _sandwich(P, G, Y, dY, dMo, dq, dpi, n: int, iterations: int = 40, derivative=None):
+def _quadratic_fixed_point(P, D, h, steps: int = 4000):
+    """Floats U ≥ 0 with U ≈ P̃ + Σ_v h_v (I + U) D_v (I + U), P̃ = P(1 + 2⁻³⁰) + 2⁻²⁰·max P + 2⁻¹⁰⁰⁰: the
+    iteration from P̃ (increasing, as the map is monotone), stopped once it moves by less than 2⁻⁴⁸ relative;
+    None when it diverges or does not settle within ``steps``. A candidate only (see :func:`_sandwich`)."""
+    n = P.shape[0]
+    I = np.eye(n)
+    Pt = P * (1 + 2.0**-30) + (2.0**-20 * float(np.max(P)) + 2.0**-1000)
+    U = Pt
+    with np.errstate(all="ignore"):
+        for _ in range(steps):
+            IU = I + U
+            V = Pt + np.einsum("v,ij,vjk,kl->il", h, IU, D, IU)
+            if not np.all(np.isfinite(V)):
+                return None
+            if np.max(V - U) <= 2.0**-48 * np.max(V):
+                return V
+            U = V
+    return None
+
+
+def _sandwich(P, G, Y, dY, dMo, dq, dpi, n: int, derivative=None):
     """Uppers of |ΔG·Mo|, |ΔG|, |M⁻¹| over a box Q × Π' by the mean-value theorem in q through E = Mo⁻¹δM.
 
     F = M⁻¹δM = (I + E)⁻¹E has ∂F/∂q_v = (I − F)(∂E/∂q_v)(I − F) with ∂E/∂q_v = Σ_k δπ_k G(∂Y_k/∂q_v −
@@ -586,26 +621,14 @@ def _sandwich(P, G, Y, dY, dMo, dq, dpi, n: int, iterations: int = 40, derivativ
         return all(U[i, j].is_finite() for i in range(n) for j in range(n))
 
     # The candidate: the fixed point of φ with P raised by 2⁻³⁰·P + 2⁻²⁰·max P + 2⁻¹⁰⁰⁰, which exceeds φ there in
-    # every entry (U·(1 + ε) at φ's own fixed point has no margin where P is 0 and the rest is not: most boxes of
-    # a 4-link arm). φ is monotone and U starts at P̃ ≤ φ̃(P̃), so the iterates increase; once they stop moving
-    # (relative 2⁻⁴⁰) the candidate is as good as after all iterations. Only the test φ(cand) < cand proves.
-    top = max((Pm[i, j].upper() for i in range(n) for j in range(n)), default=arb(0))
-    lift = top * arb(2.0**-20) + arb(2.0**-1000)
-    Pt = _upper_mat(Pm * arb(1 + 2.0**-30) + arb_mat([[lift] * n for _ in range(n)]), n)
-
-    def phi_t(U):
-        return _upper_mat(phi(U) - Pm + Pt, n)
-
-    U = Pt
-    for _ in range(iterations):
-        V = phi_t(U)
-        if not finite(V):
-            return None
-        done = all(V[i, j] <= U[i, j] * arb(1 + 2.0**-40) for i in range(n) for j in range(n))
-        U = V
-        if done:
-            break
-    cand = _upper_mat(U, n)
+    # every entry (U·(1 + ε) at φ's own fixed point has no margin where P is 0 and the rest is not). Found in
+    # floats (:func:`_quadratic_fixed_point`: the iteration contracts by 0.85 per step on some 4-link boxes, so 40
+    # steps fell short); only the test φ(cand) < cand, in arb, proves.
+    floats = lambda M: np.array([[_float_up(M[i, j]) for j in range(n)] for i in range(n)])  # noqa: E731
+    U = _quadratic_fixed_point(floats(Pm), np.array([floats(Dv) for Dv in D]), np.array([float(x) for x in h]))
+    if U is None:
+        return None
+    cand = arb_mat(U.tolist())
     F = phi(cand)
     if not (finite(F) and all(F[i, j] < cand[i, j] for i in range(n) for j in range(n))):
         return None
