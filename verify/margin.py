@@ -18,10 +18,10 @@ probe's own partition is not stored (a certificate stays one partition large).
 The search brackets the margin between a certified scale and a scale that is refuted or undecided and bisects to
 ``tol``; the result says which, so an upper end that is only undecided is never printed as the margin. The probes
 near the margin are the dear ones (an undecided probe spends the whole box budget: 36 s of arm3's 131 s with
-plain bisection from 1), so the search starts from a *hint*, the scale at which the main run's bound would reach τ
-if it grew linearly with the box (:func:`hint`, τ/ρ(B̄) at scale 1), and gallops from there by steps of ``tol``
-doubling, then bisects. The hint only orders the probes: every scale claimed is a certified probe, and the bracket
-closes to ``tol`` as without it (arm3: product 7 probes, 131 s → 2 probes; separated 6 → 2).
+plain bisection from 1), so the search starts from a *hint* (:func:`hint`: where the values attained at the main
+run's witnesses, with δπ scaled, times the main bound's looseness at scale 1 reach τ) and gallops from there by
+steps of ``tol`` doubling, then bisects. The hint only orders the probes: every scale claimed is a certified
+probe, and the bracket closes to ``tol`` as without it (arm3: 7 and 6 probes → 2 and 2).
 """
 
 from __future__ import annotations
