@@ -378,6 +378,11 @@ def _float_up(x: arb) -> float:
     return f if arb(f) >= u else math.nextafter(f, math.inf)
 
 
+def _floats_up(M: arb_mat, n: int) -> np.ndarray:
+    """Floats ≥ |M| entrywise (n × n): the data of a float candidate, which only the test in arb decides."""
+    return np.array([[_float_up(M[i, j]) for j in range(n)] for i in range(n)])
+
+
 def _inv_near_identity(E: arb_mat, n: int) -> arb_mat:
     """An enclosure of (I + E)⁻¹ for every E in the balls.
 
@@ -514,11 +519,10 @@ def _derivative_bound(Yc, dYc, d2Y, G, Y, dMo, dq, pi0, n: int, dY=None):
             b[v][k] = _upper_mat(t, n)
     Rbar = _upper_mat(R, n)
     K = [_upper_mat(C * dMo[v], n) for v in range(d)]
-    floats = lambda M: np.array([[_float_up(M[i, j]) for j in range(n)] for i in range(n)])  # noqa: E731
-    bf = np.array([[floats(b[v][k]) for k in range(p)] for v in range(d)])  # (d, p, n, n)
+    bf = np.array([[_floats_up(b[v][k], n) for k in range(p)] for v in range(d)])  # (d, p, n, n)
     if not np.all(np.isfinite(bf)):
         return None
-    Rf, Kf, hf = floats(Rbar), np.array([floats(Kv) for Kv in K]), np.array([float(x) for x in h])
+    Rf, Kf, hf = _floats_up(Rbar, n), np.array([_floats_up(Kv, n) for Kv in K]), np.array([float(x) for x in h])
     cand = _candidate(bf, Rf, Kf, hf)
     if cand is None:
         return None
@@ -624,8 +628,8 @@ def _sandwich(P, G, Y, dY, dMo, dq, dpi, n: int, derivative=None):
     # every entry (U·(1 + ε) at φ's own fixed point has no margin where P is 0 and the rest is not). Found in
     # floats (:func:`_quadratic_fixed_point`: the iteration contracts by 0.85 per step on some 4-link boxes, so 40
     # steps fell short); only the test φ(cand) < cand, in arb, proves.
-    floats = lambda M: np.array([[_float_up(M[i, j]) for j in range(n)] for i in range(n)])  # noqa: E731
-    U = _quadratic_fixed_point(floats(Pm), np.array([floats(Dv) for Dv in D]), np.array([float(x) for x in h]))
+    U = _quadratic_fixed_point(_floats_up(Pm, n), np.array([_floats_up(Dv, n) for Dv in D]),
+                               np.array([float(x) for x in h]))
     if U is None:
         return None
     cand = arb_mat(U.tolist())
@@ -979,19 +983,27 @@ def examine(doc, margin: bool = False) -> tuple[list[str], dict]:
         return r.failures, info
     order = _order(doc, q, pi, box_upper, targets)
     res = reprove(ev, _boxes(q, pi, order), targets, inside=lambda z: _in_real_box(z, q_real, half))
-    for (name, i, j), (b, z) in sorted(res["refuted"].items()):
-        r.require(False, f"bounds.{name}[{i}][{j}]: upper {targets[name][i][j]!r} is exceeded at {z} (in "
-                         f"proof.partition box {b}, evaluated in arb): refuted")
-    for (name, i, j), b in sorted(res["unproved"].items()):
-        r.require(False, f"bounds.{name}[{i}][{j}]: upper {targets[name][i][j]!r} not re-proved on "
-                         f"proof.partition box {b} (own enclosure above it after bisecting to depth {MAX_DEPTH} "
-                         f"or {BOX_BUDGET} pieces)")
-    failed = len(res["unproved"]) + len(res["refuted"])
+    failed = _report(r, res, lambda name, i, j: f"bounds.{name}[{i}][{j}]: upper {targets[name][i][j]!r}",
+                     "(in proof.partition box {b}, evaluated in arb)", "on proof.partition box {b} (own enclosure "
+                     f"above it after bisecting to depth {MAX_DEPTH} or {BOX_BUDGET} pieces)")
     info.update(evaluations=res["evaluations"], bisected=res["bisected"], seconds=round(res["seconds"], 3),
                 entries=4 * n * n, reproved=4 * n * n - failed)
     if margin and not r.failures:
         info["margin"] = _check_margins(doc, ev, q, pi, box_upper, q_real, half, r)
     return r.failures, info
+
+
+def _report(r: _Report, res: dict, what, refuted: str, unproved: str) -> int:
+    """One failure line per entry that :func:`reprove` refuted or left unproved; the number of them.
+
+    ``what(name, i, j)`` names the entry and its claimed upper; ``refuted`` and ``unproved`` end the line, with
+    ``{b}`` for the partition box.
+    """
+    for (name, i, j), (b, z) in sorted(res["refuted"].items()):
+        r.require(False, f"{what(name, i, j)} is exceeded at {z} {refuted.format(b=b)}: refuted")
+    for (name, i, j), b in sorted(res["unproved"].items()):
+        r.require(False, f"{what(name, i, j)} not re-proved {unproved.format(b=b)}")
+    return len(res["unproved"]) + len(res["refuted"])
 
 
 def _root(doc, radius: np.ndarray, r: _Report) -> tuple[np.ndarray, np.ndarray]:
@@ -1100,14 +1112,10 @@ def _check_margins(doc, ev: BoxEvaluator, q, pi, box_upper, q_real, half, r: _Re
         # boxes and other targets; carried over, it left two entries of arm3's product margin unproved
         res = reprove(BoxEvaluator(ev.arm, ev.kept), _boxes(q, scaled, order), {name: B},
                       inside=lambda z, h=half_s: _in_real_box(z, q_real, h))
-        for (_, i, j), (b, z) in sorted(res["refuted"].items()):
-            r.require(False, f"{where}.proof.upper[{i}][{j}]: {B[i][j]!r} is exceeded at {z} in the box scaled by "
-                             f"{s!r} (scaled proof.partition box {b}, evaluated in arb): refuted")
-        for (_, i, j), b in sorted(res["unproved"].items()):
-            r.require(False, f"{where}.proof.upper[{i}][{j}]: {B[i][j]!r} not re-proved over the box scaled by "
-                             f"{s!r} on scaled proof.partition box {b} (bisected to depth {MAX_DEPTH} or "
-                             f"{BOX_BUDGET} pieces)")
-        failed = len(res["unproved"]) + len(res["refuted"])
+        failed = _report(r, res, lambda _, i, j, B=B, where=where: f"{where}.proof.upper[{i}][{j}]: {B[i][j]!r}",
+                         f"in the box scaled by {s!r} (scaled proof.partition box {{b}}, evaluated in arb)",
+                         f"over the box scaled by {s!r} on scaled proof.partition box {{b}} (bisected to depth "
+                         f"{MAX_DEPTH} or {BOX_BUDGET} pieces)")
         out[f] = {"margin": s, "entries": n * n, "reproved": n * n - failed, "evaluations": res["evaluations"],
                   "bisected": res["bisected"], "seconds": round(res["seconds"], 3)}
     return out
