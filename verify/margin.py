@@ -78,12 +78,19 @@ def _loosened(B: np.ndarray, tau: float, share: float = 0.5) -> np.ndarray:
     """
     from .bnb import is_m_matrix_bound
 
-    rho = float(np.max(np.abs(np.linalg.eigvals(B)))) if B.size else 0.0
+    rho = _spectral_radius(B)
     if not rho > 0:
         return B
     out = np.nextafter(B * (1 + share * (tau / rho - 1)), np.inf)
     ok = bool(np.all(out >= B)) and is_m_matrix_bound(out, 1.0) and is_m_matrix_bound(out, tau)
     return out if ok else B
+
+
+def _spectral_radius(B: np.ndarray) -> float:
+    """ρ(B) in floats (0 for an empty matrix, inf where an entry is not finite): guesses and loosening only."""
+    if B.size == 0:
+        return 0.0
+    return float(np.max(np.abs(np.linalg.eigvals(B)))) if np.all(np.isfinite(B)) else math.inf
 
 
 def _largest_scale(spec: Spec) -> float:
@@ -120,10 +127,9 @@ def hint(spec: Spec, formulation: str, bound, tau: float) -> float | None:
     def rho_at(s: float) -> float:
         with np.errstate(all="ignore"):
             vals = point_values(basis, W[:, :d], s * W[:, d:])[SOUND_BOUND[formulation]]
-        L = np.abs(vals[entry, entry // n, entry % n]).reshape(n, n)
-        return float(np.max(np.abs(np.linalg.eigvals(L)))) if np.all(np.isfinite(L)) else math.inf
+        return _spectral_radius(np.abs(vals[entry, entry // n, entry % n]).reshape(n, n))
 
-    rho_B, rho_L = float(np.max(np.abs(np.linalg.eigvals(upper)))), rho_at(1.0)
+    rho_B, rho_L = _spectral_radius(upper), rho_at(1.0)
     if not (math.isfinite(rho_L) and rho_L > 0 and rho_B > 0):
         return None
     kappa = max(rho_B / rho_L, 1.0)
